@@ -1,0 +1,51 @@
+"""The numerical core of grasp_planner: no ROS imports, numpy, scipy and solvers only.
+
+Conventions (stated once here, used by every module; DESIGN.md section 2):
+
+- SI units (m, N, N m, kg); right-handed frames; quaternions (x, y, z, w).
+- A wrench is force first, then torque: ``[fx, fy, fz, tx, ty, tz]``; planar ``[fx, fy, tz]``.
+- Normals point INTO the object. A contact frame has z along the inward normal n, x along the
+  first tangent t1 and y = t2 = n x t1. Planar contacts have the tangent t = rot90(n).
+- Linearized cone edges have unit normal component:
+  ``f_ij = n_i + mu_i (cos theta_j t1_i + sin theta_j t2_i)``, ``theta_j = 2 pi j / m``.
+  A frictionless contact has the single edge n_i; a planar frictional contact n_i +- mu_i t_i.
+- A soft finger adds torsion ``|tau_n| <= gamma f_z``: each edge appears twice with torque
+  parts ``lambda (d_i x f_ij +- gamma_i n_i)``.
+- ``d_i = p_i - c`` with c the centre of mass; all geometry is in the object frame.
+- ``torque_scale`` (lambda) scales torques in the quality metrics only; force optimization
+  uses physical torques.
+- ``epsilon`` is 0.0 when not in force closure, ``volume`` 0.0 for a degenerate hull; no metric
+  is ever NaN.
+"""
+
+from grasp_planner.core.contact import (
+    Contact,
+    ContactModel,
+    Grasp,
+    line_contact,
+    patch_contact,
+)
+from grasp_planner.core.errors import GraspPlannerError, InvalidInputError, SolverError
+from grasp_planner.core.wrench import (
+    cone_edge_forces,
+    contact_primitive_wrenches,
+    grasp_map,
+    primitive_wrenches,
+    wrench_basis,
+)
+
+__all__ = [
+    'Contact',
+    'ContactModel',
+    'Grasp',
+    'GraspPlannerError',
+    'InvalidInputError',
+    'SolverError',
+    'cone_edge_forces',
+    'contact_primitive_wrenches',
+    'grasp_map',
+    'line_contact',
+    'patch_contact',
+    'primitive_wrenches',
+    'wrench_basis',
+]

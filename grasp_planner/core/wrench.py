@@ -1,0 +1,161 @@
+"""Friction cones, primitive wrenches and the grasp map (sections 5.1.2-5.1.3).
+
+Everything here is in the object frame; conventions are in :mod:`grasp_planner.core`.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+from grasp_planner.core._typing import FloatArray, IntArray
+from grasp_planner.core.contact import Contact, ContactModel, Grasp
+from grasp_planner.core.errors import InvalidInputError
+
+
+def check_cone_edges(cone_edges: int) -> int:
+    """Validate the number m of edges of a linearized friction cone (3D needs m >= 3)."""
+    if isinstance(cone_edges, bool) or int(cone_edges) != cone_edges or cone_edges < 3:
+        raise InvalidInputError(f'cone_edges must be an integer >= 3, got {cone_edges!r}')
+    return int(cone_edges)
+
+
+def cross2(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Planar cross product a_x b_y - a_y b_x, broadcast over leading axes."""
+    return np.asarray(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], dtype=np.float64)
+
+
+def skew(vector: FloatArray) -> FloatArray:
+    """(3, 3) matrix with skew(a) @ b == cross(a, b)."""
+    x, y, z = vector
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def edge_angles(cone_edges: int) -> FloatArray:
+    """Angles theta_j = 2 pi j / m of the cone edges, measured from the first tangent."""
+    return 2.0 * np.pi * np.arange(cone_edges) / cone_edges
+
+
+def cone_edge_forces(contact: Contact, cone_edges: int = 8) -> FloatArray:
+    """Primitive forces of a contact's linearized friction cone, in the object frame.
+
+    Each has unit normal component: f_j = n + mu (cos theta_j t1 + sin theta_j t2). A
+    frictionless contact has the single force n; a planar contact with friction the two exact
+    edges n +- mu t with t = rot90(n).
+
+    Returns
+    -------
+    (m_i, dim) float, m_i = 1 (frictionless), 2 (planar with friction) or m (3D)
+
+    """
+    normal = contact.normal
+    if contact.model is ContactModel.FRICTIONLESS:
+        return normal[np.newaxis, :].copy()
+    tangent = contact.rotation[:, 0]
+    mu = contact.friction
+    if contact.dim == 2:
+        return np.array([normal + mu * tangent, normal - mu * tangent])
+    theta = edge_angles(check_cone_edges(cone_edges))
+    t2 = contact.rotation[:, 1]
+    return np.asarray(normal + mu * (np.cos(theta)[:, None] * tangent
+                                     + np.sin(theta)[:, None] * t2), dtype=np.float64)
+
+
+def contact_primitive_wrenches(contact: Contact, center_of_mass: FloatArray,
+                               cone_edges: int = 8, torque_scale: float = 1.0) -> FloatArray:
+    """Primitive wrenches w_ij = [f_ij; lambda (d_i x f_ij)] of one contact (eq. 5.1).
+
+    A soft finger contributes each edge twice, with torque parts
+    lambda (d_i x f_ij +- gamma_i n_i).
+
+    Returns
+    -------
+    (m_i, n) float, n = 6 in 3D or 3 in the plane; m_i doubles for a soft finger
+
+    """
+    forces = cone_edge_forces(contact, cone_edges)
+    lever = contact.position - np.asarray(center_of_mass, dtype=np.float64)
+    if contact.dim == 2:
+        torques = torque_scale * cross2(lever[np.newaxis, :], forces)
+        return np.column_stack([forces, torques])
+    torques = torque_scale * np.cross(lever, forces)
+    if contact.model is ContactModel.SOFT_FINGER:
+        twist = torque_scale * contact.torsional_friction * contact.normal
+        return np.vstack([np.hstack([forces, torques + twist]),
+                          np.hstack([forces, torques - twist])])
+    return np.hstack([forces, torques])
+
+
+def primitive_wrenches(grasp: Grasp, cone_edges: int = 8,
+                       torque_scale: Optional[float] = None) -> tuple[FloatArray, IntArray]:
+    """All primitive wrenches of a grasp, the points whose convex hull is the wrench hull.
+
+    Parameters
+    ----------
+    grasp : the grasp
+    cone_edges : m, edges per linearized cone (3D)
+    torque_scale : lambda; defaults to ``grasp.torque_scale``
+
+    Returns
+    -------
+    wrenches : (N, n) float, stacked per contact in contact order
+    owner : (N,) int, index of the contact each wrench belongs to
+
+    """
+    scale = grasp.torque_scale if torque_scale is None else float(torque_scale)
+    assert grasp.center_of_mass is not None
+    blocks = [contact_primitive_wrenches(c, grasp.center_of_mass, cone_edges, scale)
+              for c in grasp.contacts]
+    owner = np.repeat(np.arange(len(blocks)), [len(b) for b in blocks])
+    return np.vstack(blocks), owner
+
+
+def wrench_basis(contact: Contact, center_of_mass: FloatArray) -> FloatArray:
+    """Wrench basis G_i mapping contact-frame force variables to the object wrench.
+
+    Physical torques (no torque scale), as force optimization needs. The variables are
+    ``[fz]`` (frictionless), ``[fx, fy, fz]`` (hard finger; planar ``[ft, fn]``) and
+    ``[fx, fy, fz, tau_n]`` (soft finger), with x = t1, y = t2, z = inward normal.
+
+    Returns
+    -------
+    (n, c_i) float
+
+    """
+    lever = contact.position - np.asarray(center_of_mass, dtype=np.float64)
+    rotation = contact.rotation
+    if contact.model is ContactModel.FRICTIONLESS:
+        directions = contact.normal[:, np.newaxis]
+    else:
+        directions = rotation
+    if contact.dim == 2:
+        torque_row = cross2(lever[np.newaxis, :], directions.T)
+        return np.vstack([directions, torque_row[np.newaxis, :]])
+    basis = np.vstack([directions, skew(lever) @ directions])
+    if contact.model is ContactModel.SOFT_FINGER:
+        torsion = np.concatenate([np.zeros(3), contact.normal])[:, np.newaxis]
+        basis = np.hstack([basis, torsion])
+    return np.asarray(basis, dtype=np.float64)
+
+
+def grasp_map(grasp: Grasp) -> FloatArray:
+    """Grasp map G = [G_1 ... G_k] of eq. 5.2, physical torques.
+
+    Returns
+    -------
+    (n, sum c_i) float
+
+    """
+    assert grasp.center_of_mass is not None
+    return np.hstack([wrench_basis(c, grasp.center_of_mass) for c in grasp.contacts])
+
+
+def contact_force_slices(contacts: Sequence[Contact]) -> list[slice]:
+    """Slices of each contact's variables in the stacked force vector of :func:`grasp_map`."""
+    slices = []
+    start = 0
+    for contact in contacts:
+        slices.append(slice(start, start + contact.force_dim))
+        start += contact.force_dim
+    return slices
