@@ -1,0 +1,192 @@
+"""Figures of planned grasps: the object with contacts, cones and forces; wrench-hull views.
+
+Matplotlib with the Agg backend only (no display needed). Inputs are core types and arrays,
+so the same functions serve the demo, the docs and notebooks.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional, Sequence
+
+import matplotlib
+
+matplotlib.use('Agg')
+
+import matplotlib.pyplot as plt  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.spatial import ConvexHull, QhullError  # noqa: E402
+
+from grasp_planner.core import Grasp, primitive_wrenches  # noqa: E402
+from grasp_planner.core._typing import FloatArray, IntArray  # noqa: E402
+
+#: Colours for ranks 1, 2, 3, ... (colour-blind friendly, best first).
+RANK_COLOURS = ('#1b9e77', '#d95f02', '#7570b3', '#e7298a', '#66a61e')
+
+#: Wrench axes: label and unit of each component of a 3D wrench.
+WRENCH_AXES = (('f_x', 'N'), ('f_y', 'N'), ('f_z', 'N'),
+               ('λτ_x', 'N'), ('λτ_y', 'N'), ('λτ_z', 'N'))
+
+
+def _cone_lines(position: FloatArray, normal: FloatArray, tangent: FloatArray,
+                friction: float, length: float, edges: int = 12) -> list[FloatArray]:
+    """Line segments drawing an exact friction cone whose apex is at the contact.
+
+    The cone opens away from the object, along -normal, so it sits outside the surface
+    like the finger that presses on it.
+    """
+    t2 = np.cross(normal, tangent)
+    theta = 2.0 * np.pi * np.arange(edges) / edges
+    height = length / np.sqrt(1.0 + friction ** 2)
+    rim = (position - height * normal
+           + (height * friction) * (np.cos(theta)[:, None] * tangent
+                                    + np.sin(theta)[:, None] * t2))
+    lines = [np.vstack([position, point]) for point in rim]
+    lines.append(np.vstack([rim, rim[:1]]))
+    return lines
+
+
+def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[Grasp],
+                       path: Path, forces: Optional[FloatArray] = None,
+                       title: str = 'Best grasps', max_grasps: int = 3) -> Path:
+    """Draw the object mesh with the best grasps' contacts, friction cones and forces.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, mesh vertices in the object frame [m]
+    faces : (F, 3) int, triangles
+    grasps : best first; the first `max_grasps` are drawn, coloured by rank
+    path : output PNG file
+    forces : optional (k, 3) float, optimized forces of the best grasp in the object frame [N],
+        drawn as arrows applied at its contacts
+    title : figure title
+
+    Returns
+    -------
+    The path written.
+
+    """
+    fig = plt.figure(figsize=(7.5, 6.5), dpi=110)
+    ax = fig.add_subplot(projection='3d')
+    mesh = Poly3DCollection(vertices[faces], facecolor='#c9d3dd', edgecolor='#9aa8b6',
+                            linewidths=0.15, alpha=0.35)
+    ax.add_collection3d(mesh)
+    size = float(np.ptp(vertices, axis=0).max())
+    cone_length = 0.18 * size
+    for rank, grasp in enumerate(grasps[:max_grasps]):
+        colour = RANK_COLOURS[rank % len(RANK_COLOURS)]
+        points = grasp.positions
+        ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=40, color=colour,
+                   depthshade=False, label=f'grasp {rank + 1} contacts')
+        for contact in grasp.contacts:
+            for segment in _cone_lines(contact.position, contact.normal, contact.tangent,
+                                       contact.friction, cone_length):
+                ax.plot(segment[:, 0], segment[:, 1], segment[:, 2], color=colour,
+                        linewidth=0.6, alpha=0.8)
+    if forces is not None and grasps:
+        best = grasps[0].positions
+        peak = float(np.max(np.linalg.norm(forces, axis=1)))
+        scale = 0.35 * size / peak if peak > 0 else 0.0
+        tails = best - scale * forces
+        ax.quiver(tails[:, 0], tails[:, 1], tails[:, 2], scale * forces[:, 0],
+                  scale * forces[:, 1], scale * forces[:, 2], color='#b2182b',
+                  linewidth=1.8, arrow_length_ratio=0.25,
+                  label=f'optimized forces (longest {peak:.2f} N)')
+    centre = vertices.mean(axis=0)
+    half = 0.6 * size
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_zlabel('z [m]')
+    ax.set_title(title)
+    ax.legend(loc='upper left', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _projected_hull(points: FloatArray) -> Optional[FloatArray]:
+    """Closed polygon of the planar convex hull of points, or None when degenerate."""
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+    ring = points[hull.vertices]
+    return np.vstack([ring, ring[:1]])
+
+
+def plot_wrench_hull_projections(grasp: Grasp, epsilon: float, path: Path,
+                                 cone_edges: int = 8,
+                                 weakest_direction: Optional[FloatArray] = None,
+                                 pairs: Sequence[tuple[int, int]] = ((2, 3), (2, 4),
+                                                                      (0, 5), (3, 4)),
+                                 title: str = 'Grasp wrench hull (projections)') -> Path:
+    """Draw 2D projections of the grasp wrench hull with the epsilon ball.
+
+    The projection of the hull onto two wrench axes is the convex hull of the projected
+    primitive wrenches; the epsilon ball projects onto the disc of radius epsilon. Forces
+    are per unit normal force, torques scaled by the grasp's torque scale lambda, as in
+    the quality metrics.
+
+    Parameters
+    ----------
+    grasp : a 3D grasp
+    epsilon : its wrench-hull epsilon (0 when not in closure)
+    path : output PNG file
+    cone_edges : m, edges of the linearized cones
+    weakest_direction : optional (6,) unit wrench direction drawn as an arrow of length epsilon
+    pairs : the (horizontal, vertical) wrench components of each panel
+
+    Returns
+    -------
+    The path written.
+
+    """
+    wrenches, owner = primitive_wrenches(grasp, cone_edges)
+    columns = 2
+    rows = (len(pairs) + 1) // columns
+    fig, axes = plt.subplots(rows, columns, figsize=(9.0, 4.2 * rows), dpi=110,
+                             squeeze=False)
+    circle = np.linspace(0.0, 2.0 * np.pi, 200)
+    for ax, (first, second) in zip(axes.ravel(), pairs):
+        planar = wrenches[:, [first, second]]
+        ring = _projected_hull(planar)
+        if ring is not None:
+            ax.fill(ring[:, 0], ring[:, 1], color='#d1e5f0', zorder=1)
+            ax.plot(ring[:, 0], ring[:, 1], color='#2166ac', linewidth=1.2, zorder=2,
+                    label='hull projection')
+        for index in range(grasp.num_contacts):
+            mine = planar[owner == index]
+            ax.scatter(mine[:, 0], mine[:, 1], s=14, zorder=3,
+                       color=RANK_COLOURS[index % len(RANK_COLOURS)],
+                       label=f'contact {index + 1} wrenches')
+        if epsilon > 0.0:
+            ax.plot(epsilon * np.cos(circle), epsilon * np.sin(circle), color='#b2182b',
+                    linewidth=1.4, zorder=4, label=f'epsilon ball (ε = {epsilon:.3f})')
+        if weakest_direction is not None and epsilon > 0.0:
+            tip = epsilon * weakest_direction[[first, second]]
+            ax.annotate('', xy=(tip[0], tip[1]), xytext=(0.0, 0.0), zorder=5,
+                        arrowprops={'arrowstyle': '->', 'color': '#67001f'})
+            ax.plot([], [], color='#67001f', label='weakest direction x ε')
+        ax.scatter([0.0], [0.0], marker='+', s=80, color='black', zorder=6, label='origin')
+        (x_name, x_unit), (y_name, y_unit) = WRENCH_AXES[first], WRENCH_AXES[second]
+        ax.set_xlabel(f'{x_name} [{x_unit}]')
+        ax.set_ylabel(f'{y_name} [{y_unit}]')
+        ax.set_title(f'{y_name} against {x_name}')
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.grid(True, linewidth=0.3)
+    for ax in axes.ravel()[len(pairs):]:
+        ax.set_visible(False)
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc='lower center', ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(f'{title}: forces per unit normal force, torques x λ = '
+                 f'{grasp.torque_scale:.3g} 1/m')
+    fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
+    fig.savefig(path)
+    plt.close(fig)
+    return path
