@@ -1,0 +1,45 @@
+from glob import glob
+
+from setuptools import find_packages
+from setuptools import setup
+
+package_name = 'grasp_planner'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    package_data={package_name: ['data/*']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    python_requires='>=3.11',
+    # Runtime needs only. rclpy and the message packages come from a ROS 2 install
+    # (apt or source); the PyPI wheels of them are the 'ros' extra.
+    install_requires=[
+        'setuptools',
+        'numpy',
+        'scipy',
+        'clarabel',
+        'trimesh',
+        'matplotlib',
+    ],
+    extras_require={
+        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+    },
+    zip_safe=True,
+    maintainer='grasp_planner maintainers',
+    maintainer_email='maintainers@grasp-planner.invalid',
+    description='Force-closure grasp planning and grasp force optimization for ROS 2.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'grasp_planner_node = grasp_planner.node:main',
+            'grasp_planner_lifecycle_node = grasp_planner.lifecycle_node:main',
+            'grasp_planner_demo = grasp_planner.demo:main',
+            'grasp_planner_replay = grasp_planner.replay:main',
+        ],
+    },
+)
