@@ -1,0 +1,11 @@
+"""Session-wide test settings: every run gets a ROS 2 graph of its own."""
+
+import os
+
+# A DDS domain per run (1..100, never the default 0), so that concurrent runs and other ROS
+# graphs on the machine don't discover each other; `make test` sets one already, and a
+# ROS_DOMAIN_ID from the environment is kept. This runs before any test module imports rclpy.
+if not os.environ.get('ROS_DOMAIN_ID'):
+    os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
+# Jazzy's localhost-only discovery (ROS_LOCALHOST_ONLY is deprecated there).
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -1,0 +1,264 @@
+"""
+Packaging checks: a pure core, ament's lint run as tests, and a colcon build.
+
+The lint tests run flake8 and pydocstyle over the package the way ament_flake8 and
+ament_pep257 do; both tools read their settings from setup.cfg, as `make lint` does. The
+colcon test builds the package into a temporary workspace with the colcon from PyPI and runs
+the installed node from there.
+"""
+
+import json
+import os
+from pathlib import Path
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = 'grasp_planner'
+LINT_PATHS = ('grasp_planner', 'msg_adapters', 'test', 'bench', 'setup.py', 'requirements')
+CONSOLE_SCRIPTS = (
+    'grasp_planner_node',
+    'grasp_planner_lifecycle_node',
+    'grasp_planner_demo',
+    'grasp_planner_replay',
+)
+# Top-level modules of ROS itself: the core must load none of them (DESIGN.md section 3).
+ROS_MODULES = {'rclpy', 'rpyutils', 'ament_index_python', 'msg_adapters', 'rosbags'}
+ROS_MODULE_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
+
+
+def run(command, timeout=120, **kwargs):
+    """Run a command to completion, capturing text output; never raise on failure."""
+    return subprocess.run(
+        command, capture_output=True, text=True, timeout=timeout, check=False, **kwargs)
+
+
+def ros_modules(module_names):
+    """Return the names among `module_names` that belong to ROS or its message packages."""
+    found = []
+    for name in module_names:
+        top = name.split('.')[0]
+        if (top in ROS_MODULES or top.startswith('rosidl')
+                or top.endswith(ROS_MODULE_SUFFIXES)):
+            found.append(name)
+    return sorted(found)
+
+
+def modules_loaded_by(statement):
+    """Execute `statement` in a fresh interpreter; return the modules it left loaded."""
+    script = textwrap.dedent(f"""
+        import json
+        import sys
+        {statement}
+        print(json.dumps(sorted(sys.modules)))
+    """)
+    result = run([sys.executable, '-c', script], cwd=REPO)
+    assert result.returncode == 0, f'`{statement}` failed:\n{result.stderr}'
+    return json.loads(result.stdout.splitlines()[-1])
+
+
+def lint_paths():
+    """Return the lint targets that exist in this checkout."""
+    return [path for path in LINT_PATHS if (REPO / path).exists()]
+
+
+def test_core_loads_no_ros_modules():
+    loaded = modules_loaded_by('import grasp_planner.core')
+    assert 'grasp_planner.core' in loaded
+    assert ros_modules(loaded) == [], 'grasp_planner.core must not import ROS modules'
+
+
+def test_ros_module_check_detects_message_packages():
+    loaded = modules_loaded_by('import geometry_msgs.msg')
+    assert 'geometry_msgs' in ros_modules(loaded)
+
+
+@pytest.mark.linter
+@pytest.mark.flake8
+def test_flake8():
+    result = run([sys.executable, '-m', 'flake8', *lint_paths()], cwd=REPO)
+    assert result.returncode == 0, (
+        f'flake8 found code style errors:\n{result.stdout}{result.stderr}')
+
+
+@pytest.mark.linter
+@pytest.mark.flake8
+def test_flake8_settings_are_ament_style(tmp_path):
+    fits = "FITS = '{}'".format('a' * 90)
+    longer = "LONGER = '{}'".format('a' * 89)
+    assert (len(fits), len(longer)) == (99, 100)
+    sample = tmp_path / 'sample.py'
+    sample.write_text('\n'.join([
+        'import sys',
+        'import os',
+        '',
+        'NAME = "double quotes"',
+        fits,
+        longer,
+        'print(sys, os)',
+        '',
+    ]))
+    result = run(
+        [sys.executable, '-m', 'flake8', '--config', str(REPO / 'setup.cfg'), str(sample)],
+        cwd=tmp_path)
+    assert result.returncode == 1, result.stdout + result.stderr
+    reported = {
+        (int(line.split(':')[1]), line.split(':')[3].split()[0])
+        for line in result.stdout.splitlines() if line.startswith(str(sample))}
+    assert reported == {(2, 'I100'), (4, 'Q000'), (6, 'E501')}, result.stdout
+
+
+@pytest.mark.linter
+@pytest.mark.pep257
+def test_pep257():
+    result = run([sys.executable, '-m', 'pydocstyle', *lint_paths()], cwd=REPO)
+    assert result.returncode == 0, (
+        f'pydocstyle found docstring style errors:\n{result.stdout}{result.stderr}')
+
+
+@pytest.mark.linter
+@pytest.mark.pep257
+def test_pep257_settings_are_ament_style(tmp_path):
+    (tmp_path / 'test_sample.py').write_text(textwrap.dedent('''\
+        def undocumented():
+            pass
+
+
+        def summary_on_first_line():
+            """Return nothing.
+
+            Ament wants the summary of a multi-line docstring on the second line.
+            """
+
+
+        def no_period():
+            """Return nothing"""
+        '''))
+    result = run(
+        [sys.executable, '-m', 'pydocstyle', '--config', str(REPO / 'setup.cfg'),
+         str(tmp_path)],
+        cwd=tmp_path)
+    assert result.returncode == 1, result.stdout + result.stderr
+    reported = sorted(
+        line.split(':')[0].strip() for line in result.stdout.splitlines()
+        if line.startswith('        D'))
+    assert reported == ['D213', 'D400', 'D415'], result.stdout
+
+
+def colcon_environment():
+    """Return the environment for colcon: no workspace of another shell leaks in."""
+    env = dict(os.environ)
+    for name in ('COLCON_PREFIX_PATH', 'COLCON_HOME', 'COLCON_DEFAULTS_FILE', 'PYTHONPATH'):
+        env.pop(name, None)
+    return env
+
+
+def installed_environment(install, site_packages):
+    """Return the environment `source install/setup.bash` would give, for the node."""
+    env = colcon_environment()
+    prefix = str(install / PACKAGE)
+    env['PYTHONPATH'] = str(site_packages)
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+        [prefix] + [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p])
+    return env
+
+
+def wait_for_node(name, timeout):
+    """Return True once a node called `name` appears on this process's ROS graph."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    context = rclpy.Context()
+    # No rclpy signal handlers in the pytest process: Ctrl-C stays pytest's.
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    probe = rclpy.create_node('packaging_probe', context=context)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if name in probe.get_node_names():
+                return True
+            time.sleep(0.2)
+        return False
+    finally:
+        probe.destroy_node()
+        context.try_shutdown()
+
+
+def run_installed_node(script, env, cwd):
+    """Start the installed node, check it joins the graph, stop it; return its outcome."""
+    process = subprocess.Popen(
+        [str(script), '--ros-args', '-p', 'fingers:=3', '-p', 'friction_coefficient:=0.6'],
+        env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        joined = wait_for_node(PACKAGE, timeout=30.0)
+        alive = process.poll() is None
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    return joined, alive, process.returncode, stdout + stderr
+
+
+@pytest.mark.colcon
+@pytest.mark.timeout(600)
+def test_colcon_build_installs_a_ros_package(tmp_path):
+    colcon = Path(sys.executable).parent / 'colcon'
+    assert colcon.exists(), f'colcon is not installed next to {sys.executable}'
+    build, install, log = tmp_path / 'build', tmp_path / 'install', tmp_path / 'log'
+    result = run(
+        [str(colcon), '--log-base', str(log), 'build', '--base-paths', str(REPO),
+         '--packages-select', PACKAGE,
+         '--build-base', str(build), '--install-base', str(install),
+         '--event-handlers', 'console_direct-'],
+        timeout=300, cwd=tmp_path, env=colcon_environment())
+    assert result.returncode == 0, f'colcon build failed:\n{result.stdout}\n{result.stderr}'
+    assert f'Finished <<< {PACKAGE}' in result.stdout, result.stdout
+
+    prefix = install / PACKAGE
+    share = prefix / 'share' / PACKAGE
+    assert (prefix / 'share/ament_index/resource_index/packages' / PACKAGE).is_file()
+    assert (share / 'package.xml').read_text() == (REPO / 'package.xml').read_text()
+    configs = sorted(p.name for p in (REPO / 'config').glob('*.yaml'))
+    assert sorted(p.name for p in (share / 'config').glob('*.yaml')) == configs
+    for name in CONSOLE_SCRIPTS:
+        script = prefix / 'lib' / PACKAGE / name
+        assert script.is_file(), f'{name} is not installed into lib/{PACKAGE}'
+        assert script.stat().st_mode & stat.S_IXUSR, f'{script} is not executable'
+
+    site_packages = next(prefix.glob('lib/python3*/site-packages'))
+    env = installed_environment(install, site_packages)
+    imported = run(
+        [sys.executable, '-c',
+         'import grasp_planner.core, msg_adapters; print(grasp_planner.core.__file__)'],
+        cwd=tmp_path, env=env)
+    assert imported.returncode == 0, imported.stderr
+    assert Path(imported.stdout.strip()).is_relative_to(site_packages), imported.stdout
+
+    node_script = prefix / 'lib' / PACKAGE / 'grasp_planner_node'
+    if not (REPO / 'grasp_planner' / 'node.py').exists():
+        # Until the node module exists the script must fail on exactly that import.
+        started = run([str(node_script), '--ros-args', '-p', 'fingers:=3'], cwd=tmp_path,
+                      env=env)
+        assert started.returncode != 0
+        assert "No module named 'grasp_planner.node'" in started.stderr, started.stderr
+        return
+    joined, alive, returncode, output = run_installed_node(node_script, env, tmp_path)
+    assert joined, f'the installed node never appeared on the ROS graph:\n{output}'
+    assert alive, f'the installed node exited while it should spin:\n{output}'
+    assert returncode == 0, f'the node did not shut down cleanly on SIGINT:\n{output}'
+    assert 'Traceback' not in output, output
+
+
+def test_editable_install_provides_console_scripts():
+    bin_dir = Path(sys.executable).parent
+    missing = [name for name in CONSOLE_SCRIPTS if shutil.which(name, path=str(bin_dir)) is None]
+    assert missing == [], f'console scripts missing from {bin_dir}: run `make venv`'
