@@ -1,0 +1,803 @@
+"""
+Object models from triangle meshes: mass properties, surface samples and antipodal pairs.
+
+Conventions (DESIGN.md section 2) are stated once in :mod:`grasp_planner.core`. Here:
+
+- Mesh coordinates are meters in the object frame; nothing is rescaled. A mesh exported in
+  millimetres must be scaled before loading (its radius would otherwise come out 1000x).
+- Stored face normals point OUT of the object (trimesh's counter-clockwise winding); contact
+  normals made from them point IN (``n = -face_normal``).
+- A watertight mesh is a uniform solid: its volume, centre of mass and (from ``density``) mass
+  follow from the closed surface. A mesh that is not watertight has no volume: its centre of
+  mass is the area-weighted centroid of its triangles, its mass must be given, and loading it
+  emits a :class:`MeshWarning`.
+
+trimesh is used to read files and to merge duplicate vertices; the mass properties, sampling
+and ray casting are plain numpy, so no optional trimesh dependency (rtree, embree, networkx,
+manifold3d, charset_normalizer) is needed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import io
+import math
+import os
+from pathlib import Path
+from typing import Any, Optional, TYPE_CHECKING, Union
+import warnings
+
+import numpy as np
+
+from grasp_planner.core._typing import ArrayLike, BoolArray, FloatArray, IntArray
+from grasp_planner.core.contact import Contact, ContactModel
+from grasp_planner.core.errors import InvalidInputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import trimesh
+
+#: File extensions :func:`load_object_model` reads (compared case-insensitively).
+SUPPORTED_EXTENSIONS = ('.stl', '.obj', '.ply')
+
+#: Default bound on the number of triangles of an object model.
+DEFAULT_MAX_FACES = 200_000
+
+#: Density [kg/m^3] the demo bottle is modelled with: a full bottle of water.
+DEMO_OBJECT_DENSITY = 1000.0
+
+#: Rays are tested against the faces in blocks of about this many ray-triangle pairs.
+_RAY_BLOCK = 250_000
+
+#: Surface points drawn per round by :func:`sample_antipodal_pairs`; fixed so that the pairs
+#: for a smaller ``count`` are a prefix of those for a larger one with the same seed.
+_ANTIPODAL_BATCH = 256
+
+
+class MeshWarning(UserWarning):
+    """A mesh was accepted with a caveat (not watertight, or turned right side out)."""
+
+
+@dataclass(frozen=True)
+class MeshTolerances:
+    """
+    Tolerances of the mesh module, relative to the mesh's own size where noted.
+
+    Parameters
+    ----------
+    zero_volume : float
+        A watertight mesh with ``|volume| <= zero_volume * diagonal**3`` is rejected as flat
+        (``diagonal`` is the length of the bounding box diagonal [m]).
+    zero_area : float
+        A mesh with ``area <= zero_area * diagonal**2`` is rejected as degenerate.
+    ray_parallel : float
+        A ray is parallel to a triangle (no hit) when ``|det| <= ray_parallel * |e1| |e2|``
+        in the Moller-Trumbore test.
+    ray_barycentric : float
+        Slack on the barycentric bounds of a ray hit, so that a ray through a shared edge or
+        vertex hits one of its triangles.
+    ray_min_distance : float
+        Hits nearer than ``ray_min_distance * radius`` to the ray origin are ignored (the
+        origin lies on the surface).
+    cone_angle : float
+        Slack [rad] added to ``atan(mu)`` in the antipodal friction cone test, so that exactly
+        antipodal pairs pass for mu = 0.
+
+    Raises
+    ------
+    InvalidInputError
+        naming the field, for a negative or non-finite tolerance.
+
+    """
+
+    zero_volume: float = 1e-9
+    zero_area: float = 1e-12
+    ray_parallel: float = 1e-12
+    ray_barycentric: float = 1e-9
+    ray_min_distance: float = 1e-9
+    cone_angle: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for name in ('zero_volume', 'zero_area', 'ray_parallel', 'ray_barycentric',
+                     'ray_min_distance', 'cone_angle'):
+            _nonnegative(getattr(self, name), name)
+
+
+def _nonnegative(value: Any, name: str) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f'{name} must be a number, got {value!r}') from error
+    if not math.isfinite(number) or number < 0.0:
+        raise InvalidInputError(f'{name} must be finite and >= 0, got {value!r}')
+    return number
+
+
+def _positive_or_none(value: Any, name: str) -> Optional[float]:
+    if value is None:
+        return None
+    number = _nonnegative(value, name)
+    if number == 0.0:
+        raise InvalidInputError(f'{name} must be > 0, got {value!r}')
+    return number
+
+
+def _count(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise InvalidInputError(f'{name} must be an integer >= 0, got {value!r}')
+    return int(value)
+
+
+def _contact_model(value: Union[ContactModel, str]) -> ContactModel:
+    try:
+        return ContactModel(value)
+    except ValueError as error:
+        choices = ', '.join(m.value for m in ContactModel)
+        raise InvalidInputError(
+            f'contact_model must be one of {choices}, got {value!r}') from error
+
+
+def _frozen(array: Any) -> Any:
+    result = np.array(array)
+    result.setflags(write=False)
+    return result
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """
+    A rigid object described by a closed (or, with caveats, open) triangle mesh.
+
+    Build one with :func:`load_object_model` or :func:`object_model_from_arrays`, which
+    validate the mesh and derive the mass properties; the constructor only checks shapes.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+        Mesh vertices in the object frame [m].
+    faces : (F, 3) int
+        Vertex indices of each triangle, counter-clockwise seen from outside.
+    center_of_mass : (3,) float
+        Centre of mass in the object frame [m].
+    mass : float
+        Mass [kg], > 0.
+    volume : float or None
+        Volume of the enclosed solid [m^3]; None when the mesh is not watertight.
+    radius : float
+        The largest distance from the centre of mass to the surface [m]: the largest vertex
+        distance, which is exact for a triangle mesh.
+    watertight : bool
+        Whether the mesh is closed (every edge shared by exactly two faces).
+    source : str
+        The path the mesh was loaded from, or 'message'.
+
+    Attributes
+    ----------
+    face_normals : (F, 3) float
+        Unit OUTWARD face normals (zero for zero-area faces).
+    face_areas : (F,) float
+        Triangle areas [m^2].
+
+    """
+
+    vertices: FloatArray = field(repr=False)
+    faces: IntArray = field(repr=False)
+    center_of_mass: FloatArray
+    mass: float
+    volume: Optional[float]
+    radius: float
+    watertight: bool
+    source: str = 'message'
+    face_normals: FloatArray = field(init=False, repr=False)
+    face_areas: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        vertices = _frozen(np.asarray(self.vertices, dtype=np.float64))
+        faces = _frozen(np.asarray(self.faces, dtype=np.intp))
+        center = _frozen(np.asarray(self.center_of_mass, dtype=np.float64).reshape(-1))
+        if vertices.ndim != 2 or vertices.shape[1] != 3:
+            raise InvalidInputError(f'vertices must have shape (V, 3), got {vertices.shape}')
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise InvalidInputError(f'faces must have shape (F, 3), got {faces.shape}')
+        if center.shape != (3,):
+            raise InvalidInputError(f'center_of_mass must have 3 components, got {center.shape}')
+        normals, areas = _face_normals_areas(vertices, faces)
+        object.__setattr__(self, 'vertices', vertices)
+        object.__setattr__(self, 'faces', faces)
+        object.__setattr__(self, 'center_of_mass', center)
+        object.__setattr__(self, 'mass', float(self.mass))
+        object.__setattr__(self, 'volume', None if self.volume is None else float(self.volume))
+        object.__setattr__(self, 'radius', float(self.radius))
+        object.__setattr__(self, 'watertight', bool(self.watertight))
+        object.__setattr__(self, 'source', str(self.source))
+        object.__setattr__(self, 'face_normals', _frozen(normals))
+        object.__setattr__(self, 'face_areas', _frozen(areas))
+
+    @property
+    def auto_torque_scale(self) -> float:
+        """Characteristic torque scale lambda = 1 / radius [1/m] for the quality metrics."""
+        return 1.0 / self.radius
+
+    @property
+    def surface_area(self) -> float:
+        """Total area of the triangles [m^2]."""
+        return float(self.face_areas.sum())
+
+    @property
+    def bounds(self) -> FloatArray:
+        """(2, 3) float, the axis-aligned bounding box [min, max] in the object frame [m]."""
+        return np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    def to_trimesh(self) -> 'trimesh.Trimesh':
+        """Return a new ``trimesh.Trimesh`` of this mesh (a copy; the model stays frozen)."""
+        import trimesh
+        return trimesh.Trimesh(np.array(self.vertices), np.array(self.faces), process=False)
+
+    def moved(self, rotation: ArrayLike, translation: ArrayLike) -> 'ObjectModel':
+        """
+        Return the model after the rigid motion x -> R x + t of the whole object.
+
+        Parameters
+        ----------
+        rotation : (3, 3) float
+            A proper rotation matrix (orthonormal, determinant +1).
+        translation : (3,) float
+            Translation [m].
+
+        Raises
+        ------
+        InvalidInputError
+            when rotation is not a proper rotation or translation is malformed.
+
+        """
+        rot = np.asarray(rotation, dtype=np.float64)
+        shift = np.asarray(translation, dtype=np.float64).reshape(-1)
+        if rot.shape != (3, 3) or not np.all(np.isfinite(rot)) \
+                or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-9) \
+                or np.linalg.det(rot) <= 0.0:
+            raise InvalidInputError('rotation must be a proper 3x3 rotation matrix')
+        if shift.shape != (3,) or not np.all(np.isfinite(shift)):
+            raise InvalidInputError('translation must be a finite 3-vector')
+        return ObjectModel(self.vertices @ rot.T + shift, self.faces,
+                           rot @ self.center_of_mass + shift, self.mass, self.volume,
+                           self.radius, self.watertight, self.source)
+
+
+def _face_normals_areas(vertices: FloatArray, faces: IntArray) -> tuple[FloatArray, FloatArray]:
+    """Return the unit outward normals (F, 3) and areas (F,) [m^2] of the triangles."""
+    if faces.shape[0] == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    triangles = vertices[faces]
+    cross = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    double_area = np.linalg.norm(cross, axis=1)
+    normals = np.zeros_like(cross)
+    np.divide(cross, double_area[:, None], out=normals, where=double_area[:, None] > 0.0)
+    return normals, 0.5 * double_area
+
+
+def _signed_volume_and_centroid(vertices: FloatArray,
+                                faces: IntArray) -> tuple[float, FloatArray]:
+    """
+    Return the signed volume [m^3] and centroid (3,) [m] of a closed mesh (divergence theorem).
+
+    The tetrahedra are taken from the vertex mean, not the origin, for accuracy when the mesh
+    is far from the origin.
+    """
+    reference = vertices.mean(axis=0)
+    triangles = vertices[faces] - reference
+    six_volumes = np.einsum('ij,ij->i', triangles[:, 0],
+                            np.cross(triangles[:, 1], triangles[:, 2]))
+    volume = float(six_volumes.sum()) / 6.0
+    if volume == 0.0:
+        return 0.0, reference
+    centroid = (six_volumes[:, None] * triangles.sum(axis=1)).sum(axis=0) / (24.0 * volume)
+    return volume, centroid + reference
+
+
+def _validated_arrays(vertices: Any, faces: Any, source: str,
+                      max_faces: int) -> tuple[FloatArray, IntArray]:
+    try:
+        points = np.array(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f'{source}: vertices must be numeric: {error}') from error
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidInputError(f'{source}: vertices must have shape (V, 3), got {points.shape}')
+    index_array = np.asarray(faces)
+    if index_array.size == 0:
+        raise InvalidInputError(f'{source}: the mesh is empty (it has no faces)')
+    if index_array.ndim != 2 or index_array.shape[1] != 3:
+        raise InvalidInputError(
+            f'{source}: faces must have shape (F, 3), got {index_array.shape}')
+    if not np.issubdtype(index_array.dtype, np.integer):
+        raise InvalidInputError(
+            f'{source}: faces must hold integer vertex indices, got {index_array.dtype}')
+    if index_array.shape[0] > max_faces:
+        raise InvalidInputError(
+            f'{source}: the mesh has {index_array.shape[0]} faces, more than max_faces = '
+            f'{max_faces}; simplify it (decimate) or raise max_faces')
+    if not np.all(np.isfinite(points)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(points), axis=1)))
+        raise InvalidInputError(f'{source}: {bad} vertices are not finite (NaN or Inf)')
+    if index_array.min() < 0 or index_array.max() >= points.shape[0]:
+        raise InvalidInputError(
+            f'{source}: face vertex indices must lie in [0, {points.shape[0] - 1}], got '
+            f'[{index_array.min()}, {index_array.max()}]')
+    return points, index_array.astype(np.intp)
+
+
+def _build_model(vertices: Any, faces: Any, density: Optional[float], mass: Optional[float],
+                 source: str, max_faces: int, tolerances: MeshTolerances) -> ObjectModel:
+    """Validate a triangle soup, derive the mass properties and return the model."""
+    import trimesh
+
+    points, indices = _validated_arrays(vertices, faces, source, _count(max_faces, 'max_faces'))
+    given_mass = _positive_or_none(mass, 'mass')
+    given_density = _positive_or_none(density, 'density')
+    # process=True merges duplicate vertices (an STL stores each triangle's own corners), which
+    # is what makes shared edges shared for the watertight test.
+    mesh = trimesh.Trimesh(points, indices, process=True)
+    mesh.remove_unreferenced_vertices()
+    points = np.array(mesh.vertices, dtype=np.float64)
+    indices = np.array(mesh.faces, dtype=np.intp)
+    diagonal = float(np.linalg.norm(np.ptp(points, axis=0)))
+    _, areas = _face_normals_areas(points, indices)
+    if float(areas.sum()) <= tolerances.zero_area * diagonal ** 2:
+        raise InvalidInputError(f'{source}: the mesh has zero surface area')
+    watertight = bool(mesh.is_watertight)
+    volume: Optional[float]
+    if watertight:
+        if not mesh.is_winding_consistent:
+            raise InvalidInputError(
+                f'{source}: the mesh is closed but its faces are not consistently wound, so '
+                'its inside is undefined; repair it (e.g. trimesh.repair.fix_normals, which '
+                'needs networkx) before loading')
+        signed, center = _signed_volume_and_centroid(points, indices)
+        if abs(signed) <= tolerances.zero_volume * diagonal ** 3:
+            raise InvalidInputError(f'{source}: the closed mesh encloses zero volume')
+        if signed < 0.0:
+            # Consistently wound but inside out: flipping every face is the unique repair.
+            warnings.warn(f'{source}: the mesh is inside out (negative volume); its faces '
+                          'were flipped to point outward', MeshWarning, stacklevel=3)
+            indices = np.ascontiguousarray(indices[:, ::-1])
+            signed = -signed
+        volume = signed
+        if given_mass is not None:
+            model_mass = given_mass
+        elif given_density is not None:
+            model_mass = given_density * volume
+        else:
+            raise InvalidInputError(f'{source}: give mass [kg] or density [kg/m^3]')
+    else:
+        if given_mass is None:
+            raise InvalidInputError(
+                f'{source}: the mesh is not watertight, so it has no volume and density cannot '
+                'give its mass; give mass [kg]')
+        warnings.warn(f'{source}: the mesh is not watertight; its centre of mass is the '
+                      'area-weighted centroid of its surface and its volume is undefined',
+                      MeshWarning, stacklevel=3)
+        centroids = points[indices].mean(axis=1)
+        center = (areas[:, None] * centroids).sum(axis=0) / areas.sum()
+        volume = None
+        model_mass = given_mass
+    radius = float(np.linalg.norm(points - center, axis=1).max())
+    return ObjectModel(points, indices, center, model_mass, volume, radius, watertight, source)
+
+
+def object_model_from_arrays(vertices: ArrayLike, faces: ArrayLike,
+                             density: Optional[float] = None, mass: Optional[float] = None, *,
+                             source: str = 'message', max_faces: int = DEFAULT_MAX_FACES,
+                             tolerances: MeshTolerances = MeshTolerances()) -> ObjectModel:
+    """
+    Build an object model from vertex and face arrays (e.g. a shape_msgs/Mesh).
+
+    A watertight mesh is a uniform solid: volume and centre of mass from the closed surface,
+    mass from ``mass`` or else ``density * volume``. A consistently wound mesh that is inside
+    out (negative volume) has its faces flipped, with a :class:`MeshWarning`. A mesh that is not
+    watertight gets the area-weighted centroid of its triangles as centre of mass, no volume,
+    and needs ``mass``; it is accepted with a :class:`MeshWarning`.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+        Vertices in the object frame [m]; duplicates are merged.
+    faces : (F, 3) int
+        Vertex indices per triangle, counter-clockwise seen from outside.
+    density : float, optional
+        Density [kg/m^3], used when mass is not given (watertight meshes only).
+    mass : float, optional
+        Mass [kg]; wins over density when both are given; required when not watertight.
+    source : str
+        Label for messages and :attr:`ObjectModel.source`.
+    max_faces : int
+        The largest accepted number of triangles.
+    tolerances : MeshTolerances
+        Zero-volume and zero-area thresholds.
+
+    Returns
+    -------
+    ObjectModel
+        The validated model, outward oriented.
+
+    Raises
+    ------
+    InvalidInputError
+        for malformed or non-finite arrays, no faces, more than max_faces faces, indices out of
+        range, zero area or (closed) zero volume, inconsistent winding, or no mass source.
+
+    Warns
+    -----
+    MeshWarning
+        when the mesh is not watertight, or was inside out and has been flipped.
+
+    """
+    return _build_model(vertices, faces, density, mass, str(source), max_faces, tolerances)
+
+
+def _is_binary_stl(data: bytes) -> bool:
+    """Tell whether the 84-byte header's face count matches the file size (binary STL)."""
+    if len(data) < 84:
+        return False
+    count = int.from_bytes(data[80:84], 'little')
+    return len(data) == 84 + 50 * count
+
+
+def _readable_stream(data: bytes, extension: str) -> io.BytesIO:
+    """
+    Wrap file bytes for trimesh, making text formats UTF-8.
+
+    trimesh decodes non-UTF-8 text with the optional charset_normalizer package; decoding as
+    Latin-1 (which accepts any bytes) here avoids that dependency.
+    """
+    is_text = extension == '.obj' or (extension == '.stl' and not _is_binary_stl(data))
+    if is_text:
+        try:
+            data.decode('utf-8')
+        except UnicodeDecodeError:
+            data = data.decode('latin-1').encode('utf-8')
+    return io.BytesIO(data)
+
+
+def load_object_model(path: Union[str, 'os.PathLike[str]'], density: Optional[float] = None,
+                      mass: Optional[float] = None, *, max_faces: int = DEFAULT_MAX_FACES,
+                      tolerances: MeshTolerances = MeshTolerances()) -> ObjectModel:
+    """
+    Load an object model from an STL, OBJ or PLY file (meters, object frame).
+
+    A file holding several geometries (an OBJ with groups, a scene) is concatenated into one
+    mesh. Duplicate vertices are merged. See :func:`object_model_from_arrays` for the mass
+    rules and the treatment of open and inside-out meshes.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file; its extension (.stl, .obj, .ply, any case) selects the format.
+    density : float, optional
+        Density [kg/m^3], used when mass is not given (watertight meshes only).
+    mass : float, optional
+        Mass [kg]; wins over density when both are given; required when not watertight.
+    max_faces : int
+        The largest accepted number of triangles.
+    tolerances : MeshTolerances
+        Zero-volume and zero-area thresholds.
+
+    Returns
+    -------
+    ObjectModel
+        The validated model; its source is the path.
+
+    Raises
+    ------
+    InvalidInputError
+        naming the path and the reason: missing or unreadable file, unsupported extension,
+        corrupt contents, and every reason of :func:`object_model_from_arrays`.
+
+    Warns
+    -----
+    MeshWarning
+        when the mesh is not watertight, or was inside out and has been flipped.
+
+    """
+    import trimesh
+
+    try:
+        file_path = Path(os.fspath(path))
+    except TypeError as error:
+        raise InvalidInputError(f'path must be a str or os.PathLike, got {path!r}') from error
+    if not file_path.exists():
+        raise InvalidInputError(f'{file_path}: no such file')
+    if not file_path.is_file():
+        raise InvalidInputError(f'{file_path}: not a regular file')
+    extension = file_path.suffix.lower()
+    if extension not in SUPPORTED_EXTENSIONS:
+        raise InvalidInputError(
+            f'{file_path}: unsupported mesh format {extension or "(no extension)"!r}; '
+            f'supported: {", ".join(SUPPORTED_EXTENSIONS)}')
+    try:
+        data = file_path.read_bytes()
+    except OSError as error:
+        raise InvalidInputError(f'{file_path}: cannot read the file: {error}') from error
+    try:
+        loaded = trimesh.load(_readable_stream(data, extension), file_type=extension[1:],
+                              force='mesh', process=False)
+    except Exception as error:  # trimesh raises many types for corrupt files
+        raise InvalidInputError(
+            f'{file_path}: corrupt or unreadable {extension[1:].upper()} file: '
+            f'{type(error).__name__}: {error}') from error
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise InvalidInputError(
+            f'{file_path}: the file holds no triangle mesh (got {type(loaded).__name__})')
+    if len(loaded.faces) == 0:
+        raise InvalidInputError(
+            f'{file_path}: no faces could be read: the file is empty or not a valid '
+            f'{extension[1:].upper()} file')
+    return _build_model(loaded.vertices, loaded.faces, density, mass, str(file_path),
+                        max_faces, tolerances)
+
+
+def demo_object_path() -> Path:
+    """
+    Return the path of the embedded demo object, ``grasp_planner/data/demo_bottle.stl``.
+
+    A 0.55 L drinks bottle: radius 32 mm, height 222 mm, origin at the centre of its base,
+    z up, 2432 triangles (made by ``scripts/make_demo_object.py``).
+    """
+    return Path(__file__).resolve().parent.parent / 'data' / 'demo_bottle.stl'
+
+
+def load_demo_object(density: float = DEMO_OBJECT_DENSITY,
+                     mass: Optional[float] = None) -> ObjectModel:
+    """Load the demo bottle, by default as a full bottle of water (about 0.55 kg)."""
+    return load_object_model(demo_object_path(), density=density, mass=mass)
+
+
+def _sample_points(object_model: ObjectModel,
+                   uniforms: FloatArray) -> tuple[FloatArray, IntArray]:
+    """
+    Map (n, 3) uniforms in [0, 1) to area-uniform surface points (n, 3) [m] and faces (n,).
+
+    Column 0 picks a face with probability proportional to its area; columns 1 and 2 give
+    barycentric coordinates uniform over the triangle (the square-root warp).
+    """
+    cumulative = np.cumsum(object_model.face_areas)
+    cumulative /= cumulative[-1]
+    face_index = np.searchsorted(cumulative, uniforms[:, 0], side='right')
+    face_index = np.minimum(face_index, len(cumulative) - 1).astype(np.intp)
+    root = np.sqrt(uniforms[:, 1])[:, None]
+    second = uniforms[:, 2][:, None]
+    corners = object_model.vertices[object_model.faces[face_index]]
+    points = ((1.0 - root) * corners[:, 0] + root * (1.0 - second) * corners[:, 1]
+              + root * second * corners[:, 2])
+    return points, face_index
+
+
+def sample_surface_points(object_model: ObjectModel, count: int,
+                          seed: int = 0) -> tuple[FloatArray, FloatArray]:
+    """
+    Draw area-uniform points on the surface, reproducibly.
+
+    Parameters
+    ----------
+    object_model : ObjectModel
+        The object.
+    count : int
+        Number of points, >= 0.
+    seed : int
+        Seed of a ``numpy.random.Generator``; the same seed gives the same points, and the
+        points for a smaller count are a prefix of those for a larger one.
+
+    Returns
+    -------
+    points : (count, 3) float
+        Points on the surface, object frame [m].
+    normals : (count, 3) float
+        Unit INWARD normals (minus the face normals).
+
+    """
+    number = _count(count, 'count')
+    rng = np.random.default_rng(_count(seed, 'seed'))
+    points, face_index = _sample_points(object_model, rng.random((number, 3)))
+    return points, -object_model.face_normals[face_index]
+
+
+def sample_surface_contacts(object_model: ObjectModel, count: int, seed: int = 0,
+                            friction: float = 0.5,
+                            contact_model: Union[ContactModel, str] = ContactModel.HARD_FINGER,
+                            torsional_friction: float = 0.0) -> list[Contact]:
+    """
+    Draw area-uniform contacts on the surface (see :func:`sample_surface_points`).
+
+    Parameters
+    ----------
+    object_model : ObjectModel
+        The object.
+    count : int
+        Number of contacts, >= 0.
+    seed : int
+        Generator seed; same seed, same contacts.
+    friction : float
+        Coulomb coefficient mu >= 0 of every contact.
+    contact_model : ContactModel or str
+        Contact model of every contact.
+    torsional_friction : float
+        Torsional coefficient gamma >= 0 [m] (soft finger only).
+
+    Returns
+    -------
+    list of Contact
+        ``count`` contacts in the object frame, normals inward.
+
+    """
+    kind = _contact_model(contact_model)
+    points, normals = sample_surface_points(object_model, count, seed)
+    return [Contact(p, n, friction, kind, torsional_friction)
+            for p, n in zip(points, normals)]
+
+
+def _first_hits(object_model: ObjectModel, origins: FloatArray, directions: FloatArray,
+                exclude: IntArray,
+                tolerances: MeshTolerances) -> tuple[BoolArray, FloatArray, IntArray]:
+    """
+    Find the nearest ray-triangle hits by a vectorized Moller-Trumbore test over all faces.
+
+    Parameters
+    ----------
+    object_model : ObjectModel
+        The mesh the rays are cast against.
+    origins : (R, 3) float
+        Ray origins [m].
+    directions : (R, 3) float
+        Unit ray directions.
+    exclude : (R,) int
+        A face each ray ignores (the one it starts on).
+    tolerances : MeshTolerances
+        Ray tolerances.
+
+    Returns
+    -------
+    hit : (R,) bool
+        Whether the ray hits a face.
+    distance : (R,) float
+        Distance to the nearest hit [m], inf without a hit.
+    face : (R,) int
+        The face hit, 0 without a hit.
+
+    """
+    triangles = object_model.vertices[object_model.faces]
+    v0 = triangles[:, 0]
+    e1 = triangles[:, 1] - v0
+    e2 = triangles[:, 2] - v0
+    parallel_limit = tolerances.ray_parallel * np.linalg.norm(e1, axis=1) \
+        * np.linalg.norm(e2, axis=1)
+    slack = tolerances.ray_barycentric
+    min_distance = tolerances.ray_min_distance * object_model.radius
+    count = origins.shape[0]
+    distance = np.full(count, np.inf)
+    face = np.zeros(count, dtype=np.intp)
+    block = max(1, _RAY_BLOCK // max(1, len(v0)))
+    for start in range(0, count, block):
+        rows = slice(start, start + block)
+        d = directions[rows]
+        pvec = np.cross(d[:, None, :], e2[None, :, :])
+        det = np.einsum('fk,rfk->rf', e1, pvec)
+        usable = np.abs(det) > parallel_limit
+        inverse = np.divide(1.0, det, out=np.zeros_like(det), where=usable)
+        tvec = origins[rows][:, None, :] - v0[None, :, :]
+        u = np.einsum('rfk,rfk->rf', tvec, pvec) * inverse
+        qvec = np.cross(tvec, e1[None, :, :])
+        v = np.einsum('rk,rfk->rf', d, qvec) * inverse
+        t = np.einsum('fk,rfk->rf', e2, qvec) * inverse
+        valid = usable & (u >= -slack) & (v >= -slack) & (u + v <= 1.0 + slack) \
+            & (t > min_distance)
+        valid[np.arange(valid.shape[0]), exclude[rows]] = False
+        t = np.where(valid, t, np.inf)
+        nearest = np.argmin(t, axis=1)
+        distance[rows] = t[np.arange(t.shape[0]), nearest]
+        face[rows] = nearest
+    hit = np.isfinite(distance)
+    face[~hit] = 0
+    return hit, distance, face
+
+
+def sample_antipodal_pairs(object_model: ObjectModel, count: int, seed: int = 0,
+                           friction: float = 0.5, max_attempts: int = 10_000, *,
+                           max_width: Optional[float] = None,
+                           contact_model: Union[ContactModel, str] = ContactModel.HARD_FINGER,
+                           torsional_friction: float = 0.0,
+                           tolerances: MeshTolerances = MeshTolerances(),
+                           ) -> list[tuple[Contact, Contact]]:
+    """
+    Sample antipodal contact pairs for a two-finger (parallel-jaw) grasp.
+
+    A surface point p1 is drawn area-uniformly with inward normal n1; a ray from p1 along n1
+    crosses the object and leaves it at p2 (the nearest face the ray exits through), whose
+    inward normal is n2. The pair is kept when the segment lies inside both friction cones:
+    ``angle(p2 - p1, n1) <= atan(mu)`` and ``angle(p1 - p2, n2) <= atan(mu)`` (plus
+    ``tolerances.cone_angle``), and, if given, ``|p2 - p1| <= max_width``.
+
+    Parameters
+    ----------
+    object_model : ObjectModel
+        The object (meaningful for watertight meshes).
+    count : int
+        The number of pairs wanted, >= 0.
+    seed : int
+        Generator seed; same seed, same pairs, and the pairs for a smaller count are a prefix
+        of those for a larger one.
+    friction : float
+        Coulomb coefficient mu >= 0 of both contacts and of the cone test.
+    max_attempts : int
+        The most surface points tried; fewer than count pairs come back when they run out.
+    max_width : float, optional
+        The gripper's largest opening [m]; None for no limit.
+    contact_model : ContactModel or str
+        Contact model of both contacts.
+    torsional_friction : float
+        Torsional coefficient gamma >= 0 [m] (soft finger only).
+    tolerances : MeshTolerances
+        Ray and cone tolerances.
+
+    Returns
+    -------
+    list of (Contact, Contact)
+        At most ``count`` pairs ``(contact at p1, contact at p2)`` in the object frame.
+
+    """
+    number = _count(count, 'count')
+    attempts = _count(max_attempts, 'max_attempts')
+    generator = np.random.default_rng(_count(seed, 'seed'))
+    mu = _nonnegative(friction, 'friction')
+    width_limit = _positive_or_none(max_width, 'max_width')
+    kind = _contact_model(contact_model)
+    gamma = _nonnegative(torsional_friction, 'torsional_friction')
+    cos_limit = math.cos(min(math.pi, math.atan(mu) + tolerances.cone_angle))
+    # Rays are cast a block at a time and the search stops once count pairs are found; the
+    # uniforms are still drawn a whole batch at a time, so the result depends on the seed only.
+    block = max(1, _RAY_BLOCK // object_model.faces.shape[0])
+    pairs: list[tuple[Contact, Contact]] = []
+    tried = 0
+    while len(pairs) < number and tried < attempts:
+        uniforms = generator.random((_ANTIPODAL_BATCH, 3))[:attempts - tried]
+        tried += uniforms.shape[0]
+        points, faces = _sample_points(object_model, uniforms)
+        for start in range(0, points.shape[0], block):
+            if len(pairs) == number:
+                break
+            rows = slice(start, start + block)
+            first = points[rows]
+            inward = -object_model.face_normals[faces[rows]]
+            hit, distance, exit_face = _first_hits(object_model, first, inward, faces[rows],
+                                                   tolerances)
+            second = first + np.where(hit, distance, 0.0)[:, None] * inward
+            outward_exit = object_model.face_normals[exit_face]
+            segment = second - first
+            length = np.linalg.norm(segment, axis=1)
+            along = np.zeros_like(segment)
+            np.divide(segment, length[:, None], out=along, where=length[:, None] > 0.0)
+            # The fingers push along +along at p1 and -along at p2; with n2 = -outward_exit
+            # the test at p2, angle(-along, n2) <= atan(mu), reads along . outward_exit.
+            cos_first = np.einsum('ij,ij->i', along, inward)
+            cos_second = np.einsum('ij,ij->i', along, outward_exit)
+            keep = hit & (length > 0.0) & (cos_first >= cos_limit) & (cos_second >= cos_limit)
+            if width_limit is not None:
+                keep &= length <= width_limit
+            for index in np.flatnonzero(keep)[:number - len(pairs)]:
+                pairs.append((
+                    Contact(first[index], inward[index], mu, kind, gamma),
+                    Contact(second[index], -outward_exit[index], mu, kind, gamma)))
+    return pairs
+
+
+__all__ = [
+    'DEFAULT_MAX_FACES',
+    'DEMO_OBJECT_DENSITY',
+    'MeshTolerances',
+    'MeshWarning',
+    'ObjectModel',
+    'SUPPORTED_EXTENSIONS',
+    'demo_object_path',
+    'load_demo_object',
+    'load_object_model',
+    'object_model_from_arrays',
+    'sample_antipodal_pairs',
+    'sample_surface_contacts',
+    'sample_surface_points',
+]
