@@ -26,6 +26,13 @@ from grasp_planner.core.contact import (
     patch_contact,
 )
 from grasp_planner.core.errors import GraspPlannerError, InvalidInputError, SolverError
+from grasp_planner.core.quality import (
+    evaluate_grasp,
+    evaluate_wrenches,
+    GraspQuality,
+    gws_epsilon,
+    QualityTolerances,
+)
 from grasp_planner.core.wrench import (
     cone_edge_forces,
     contact_primitive_wrenches,
@@ -39,11 +46,16 @@ __all__ = [
     'ContactModel',
     'Grasp',
     'GraspPlannerError',
+    'GraspQuality',
     'InvalidInputError',
+    'QualityTolerances',
     'SolverError',
     'cone_edge_forces',
     'contact_primitive_wrenches',
+    'evaluate_grasp',
+    'evaluate_wrenches',
     'grasp_map',
+    'gws_epsilon',
     'line_contact',
     'patch_contact',
     'primitive_wrenches',
