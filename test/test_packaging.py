@@ -22,6 +22,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'grasp_planner'
+SOURCE_PACKAGES = ('grasp_planner', 'msg_adapters')
 LINT_PATHS = ('grasp_planner', 'msg_adapters', 'test', 'bench', 'setup.py', 'requirements')
 CONSOLE_SCRIPTS = (
     'grasp_planner_node',
@@ -170,34 +171,51 @@ def installed_environment(install, site_packages):
     return env
 
 
-def wait_for_node(name, timeout):
-    """Return True once a node called `name` appears on this process's ROS graph."""
+def query_spinning_node(name, parameter, process, timeout):
+    """
+    Wait until node `name` answers a parameter request, and return that parameter.
+
+    Only a node that spins answers, so this tells a started node from one that merely
+    created itself. Returns None if the node has no such parameter, or if `process` ends or
+    `timeout` [s] passes before an answer.
+    """
+    from rcl_interfaces.srv import GetParameters
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import parameter_value_to_python
     from rclpy.signals import SignalHandlerOptions
 
     context = rclpy.Context()
     # No rclpy signal handlers in the pytest process: Ctrl-C stays pytest's.
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     probe = rclpy.create_node('packaging_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    client = probe.create_client(GetParameters, f'/{name}/get_parameters')
     try:
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if name in probe.get_node_names():
-                return True
-            time.sleep(0.2)
-        return False
+        while time.monotonic() < deadline and process.poll() is None:
+            if not client.wait_for_service(timeout_sec=0.2):
+                continue
+            future = client.call_async(GetParameters.Request(names=[parameter]))
+            executor.spin_until_future_complete(future, timeout_sec=2.0)
+            if future.done():
+                values = future.result().values
+                return parameter_value_to_python(values[0]) if values else None
+        return None
     finally:
+        executor.shutdown()
         probe.destroy_node()
         context.try_shutdown()
 
 
 def run_installed_node(script, env, cwd):
-    """Start the installed node, check it joins the graph, stop it; return its outcome."""
+    """Start the installed node, ask it for `fingers`, stop it; return what happened."""
     process = subprocess.Popen(
         [str(script), '--ros-args', '-p', 'fingers:=3', '-p', 'friction_coefficient:=0.6'],
         env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        joined = wait_for_node(PACKAGE, timeout=30.0)
+        fingers = query_spinning_node(PACKAGE, 'fingers', process, timeout=30.0)
         alive = process.poll() is None
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=20)
@@ -205,7 +223,7 @@ def run_installed_node(script, env, cwd):
         if process.poll() is None:
             process.kill()
             process.communicate()
-    return joined, alive, process.returncode, stdout + stderr
+    return fingers, alive, process.returncode, stdout + stderr
 
 
 @pytest.mark.colcon
@@ -235,10 +253,22 @@ def test_colcon_build_installs_a_ros_package(tmp_path):
         assert script.stat().st_mode & stat.S_IXUSR, f'{script} is not executable'
 
     site_packages = next(prefix.glob('lib/python3*/site-packages'))
+    packages = [name for name in SOURCE_PACKAGES if (REPO / name).is_dir()]
+    for name in packages:
+        assert (REPO / name / '__init__.py').is_file(), (
+            f'{name}/ has no __init__.py: find_packages() in setup.py would not install it')
+        installed = sorted(
+            str(p.relative_to(site_packages)) for p in (site_packages / name).rglob('*')
+            if p.is_file() and '__pycache__' not in p.parts)
+        expected = sorted(
+            str(p.relative_to(REPO)) for p in (REPO / name).rglob('*')
+            if p.is_file() and '__pycache__' not in p.parts
+            and (p.suffix == '.py' or 'data' in p.relative_to(REPO / name).parts[:1]))
+        assert installed == expected, f'{name} is not installed completely'
     env = installed_environment(install, site_packages)
     imported = run(
         [sys.executable, '-c',
-         'import grasp_planner.core, msg_adapters; print(grasp_planner.core.__file__)'],
+         f'import {", ".join(packages)}; print(grasp_planner.__file__)'],
         cwd=tmp_path, env=env)
     assert imported.returncode == 0, imported.stderr
     assert Path(imported.stdout.strip()).is_relative_to(site_packages), imported.stdout
@@ -251,8 +281,10 @@ def test_colcon_build_installs_a_ros_package(tmp_path):
         assert started.returncode != 0
         assert "No module named 'grasp_planner.node'" in started.stderr, started.stderr
         return
-    joined, alive, returncode, output = run_installed_node(node_script, env, tmp_path)
-    assert joined, f'the installed node never appeared on the ROS graph:\n{output}'
+    fingers, alive, returncode, output = run_installed_node(node_script, env, tmp_path)
+    assert fingers == 3, (
+        f'the installed node answered fingers={fingers!r} to `-p fingers:=3` '
+        f'(None: no answer, or no such parameter):\n{output}')
     assert alive, f'the installed node exited while it should spin:\n{output}'
     assert returncode == 0, f'the node did not shut down cleanly on SIGINT:\n{output}'
     assert 'Traceback' not in output, output
