@@ -1,4 +1,5 @@
-"""Figures of planned grasps: the object with contacts, cones and forces; wrench-hull views.
+"""
+Figures of planned grasps: the object with contacts, cones and forces; wrench-hull views.
 
 Matplotlib with the Agg backend only (no display needed). Inputs are core types and arrays,
 so the same functions serve the demo, the docs and notebooks.
@@ -31,7 +32,8 @@ WRENCH_AXES = (('f_x', 'N'), ('f_y', 'N'), ('f_z', 'N'),
 
 def _cone_lines(position: FloatArray, normal: FloatArray, tangent: FloatArray,
                 friction: float, length: float, edges: int = 12) -> list[FloatArray]:
-    """Line segments drawing an exact friction cone whose apex is at the contact.
+    """
+    Line segments drawing an exact friction cone whose apex is at the contact.
 
     The cone opens away from the object, along -normal, so it sits outside the surface
     like the finger that presses on it.
@@ -50,7 +52,8 @@ def _cone_lines(position: FloatArray, normal: FloatArray, tangent: FloatArray,
 def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[Grasp],
                        path: Path, forces: Optional[FloatArray] = None,
                        title: str = 'Best grasps', max_grasps: int = 3) -> Path:
-    """Draw the object mesh with the best grasps' contacts, friction cones and forces.
+    """
+    Draw the object mesh with the best grasps' contacts, friction cones and forces.
 
     Parameters
     ----------
@@ -61,6 +64,7 @@ def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[G
     forces : optional (k, 3) float, optimized forces of the best grasp in the object frame [N],
         drawn as arrows applied at its contacts
     title : figure title
+    max_grasps : how many grasps to draw
 
     Returns
     -------
@@ -111,7 +115,7 @@ def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[G
 
 
 def _projected_hull(points: FloatArray) -> Optional[FloatArray]:
-    """Closed polygon of the planar convex hull of points, or None when degenerate."""
+    """Return the closed polygon of the planar convex hull of points, or None if degenerate."""
     try:
         hull = ConvexHull(points)
     except (QhullError, ValueError):
@@ -123,10 +127,11 @@ def _projected_hull(points: FloatArray) -> Optional[FloatArray]:
 def plot_wrench_hull_projections(grasp: Grasp, epsilon: float, path: Path,
                                  cone_edges: int = 8,
                                  weakest_direction: Optional[FloatArray] = None,
-                                 pairs: Sequence[tuple[int, int]] = ((2, 3), (2, 4),
-                                                                      (0, 5), (3, 4)),
+                                 pairs: Sequence[tuple[int, int]] = (
+                                     (2, 3), (2, 4), (0, 5), (3, 4)),
                                  title: str = 'Grasp wrench hull (projections)') -> Path:
-    """Draw 2D projections of the grasp wrench hull with the epsilon ball.
+    """
+    Draw 2D projections of the grasp wrench hull with the epsilon ball.
 
     The projection of the hull onto two wrench axes is the convex hull of the projected
     primitive wrenches; the epsilon ball projects onto the disc of radius epsilon. Forces
@@ -141,6 +146,7 @@ def plot_wrench_hull_projections(grasp: Grasp, epsilon: float, path: Path,
     cone_edges : m, edges of the linearized cones
     weakest_direction : optional (6,) unit wrench direction drawn as an arrow of length epsilon
     pairs : the (horizontal, vertical) wrench components of each panel
+    title : figure title
 
     Returns
     -------

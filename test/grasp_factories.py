@@ -41,7 +41,7 @@ def cube_faces(half_size: float = 0.05, friction: float = 0.0,
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """A uniformly random rotation matrix (QR of a Gaussian matrix, sign-fixed)."""
+    """Draw a uniformly random rotation matrix (QR of a Gaussian matrix, sign-fixed)."""
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q = q @ np.diag(np.sign(np.diag(r)))
     if np.linalg.det(q) < 0:
@@ -50,7 +50,8 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
 
 
 def planar_pair(friction: float, half_width: float = 1.0, offset: float = 0.0) -> Grasp:
-    """Two planar frictional contacts on the x axis facing each other.
+    """
+    Two planar frictional contacts on the x axis facing each other.
 
     The second contact is shifted by `offset` along y, so the segment between the contacts
     leaves the cones once atan(|offset| / (2 half_width)) exceeds atan(friction).

@@ -1,4 +1,5 @@
-"""The numerical core of grasp_planner: no ROS imports, numpy, scipy and solvers only.
+"""
+The numerical core of grasp_planner: no ROS imports, numpy, scipy and solvers only.
 
 Conventions (stated once here, used by every module; DESIGN.md section 2):
 
@@ -45,6 +46,7 @@ from grasp_planner.core.quality import (
     gws_epsilon,
     QualityTolerances,
 )
+from grasp_planner.core.search import rank_grasps, rank_grasps_exhaustive, RankedGrasp
 from grasp_planner.core.wrench import (
     cone_edge_forces,
     contact_primitive_wrenches,
@@ -77,6 +79,9 @@ __all__ = [
     'patch_contact',
     'primitive_wrenches',
     'QualityTolerances',
+    'rank_grasps',
+    'rank_grasps_exhaustive',
+    'RankedGrasp',
     'sample_antipodal_pairs',
     'sample_surface_contacts',
     'sample_surface_points',

@@ -1,4 +1,5 @@
-"""Contacts and grasps: the values every other core module works on.
+"""
+Contacts and grasps: the values every other core module works on.
 
 Conventions (DESIGN.md section 2) are stated once in :mod:`grasp_planner.core`.
 """
@@ -52,7 +53,8 @@ def _finite_nonnegative(value: float, name: str) -> float:
 
 
 def default_tangent(normal: FloatArray) -> FloatArray:
-    """Return the deterministic first tangent t1 for a unit 3D normal.
+    """
+    Return the deterministic first tangent t1 for a unit 3D normal.
 
     The world axis least aligned with the normal is projected onto the tangent plane, so the
     result is well conditioned for every normal and depends on the normal alone.
@@ -70,7 +72,8 @@ def rot90(vector: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True, eq=False)
 class Contact:
-    """A point contact on the object, in the object frame.
+    """
+    A point contact on the object, in the object frame.
 
     Parameters
     ----------
@@ -167,7 +170,8 @@ class Contact:
 
 @dataclass(frozen=True, eq=False)
 class Grasp:
-    """A set of contacts on one object, with the centre of mass and the torque scale.
+    """
+    A set of contacts on one object, with the centre of mass and the torque scale.
 
     Parameters
     ----------
@@ -253,12 +257,18 @@ def line_contact(end_a: ArrayLike, end_b: ArrayLike, normal: ArrayLike,
                  model: Union[ContactModel, str] = ContactModel.HARD_FINGER,
                  torsional_friction: float = 0.0,
                  tangent: Optional[ArrayLike] = None) -> tuple[Contact, Contact]:
-    """Represent a line contact by point contacts at its two end points (section 5.1.1).
+    """
+    Represent a line contact by point contacts at its two end points (section 5.1.1).
 
     Parameters
     ----------
-    end_a, end_b : (3,) or (2,) float, end points of the contact segment [m]
+    end_a : (3,) or (2,) float, first end point of the contact segment [m]
+    end_b : (3,) or (2,) float, second end point [m]
     normal : inward normal shared by the segment
+    friction : Coulomb coefficient of both contacts
+    model : contact model of both contacts
+    torsional_friction : gamma [m] of both contacts (soft finger)
+    tangent : optional first tangent of both contacts (3D)
 
     Raises
     ------
@@ -276,7 +286,8 @@ def line_contact(end_a: ArrayLike, end_b: ArrayLike, normal: ArrayLike,
 
 
 def _hull_indices_2d(points: FloatArray) -> list[int]:
-    """Indices of the convex hull vertices of planar points, counter-clockwise.
+    """
+    Return the indices of the convex hull vertices of planar points, counter-clockwise.
 
     Andrew's monotone chain; collinear points are dropped, so a segment gives its ends.
     """
@@ -307,7 +318,8 @@ def patch_contact(vertices: ArrayLike, normal: ArrayLike, friction: float = 0.5,
                   model: Union[ContactModel, str] = ContactModel.HARD_FINGER,
                   torsional_friction: float = 0.0,
                   tangent: Optional[ArrayLike] = None) -> list[Contact]:
-    """Represent a plane (patch) contact by point contacts at its convex hull's vertices.
+    """
+    Represent a plane (patch) contact by point contacts at its convex hull's vertices.
 
     A distribution of normal force over the patch equals a weighted sum of point forces at
     the vertices of the patch's convex hull (section 5.1.1). Vertices are projected onto the
@@ -317,6 +329,10 @@ def patch_contact(vertices: ArrayLike, normal: ArrayLike, friction: float = 0.5,
     ----------
     vertices : (p, 3) or (p, 2) float, points of the contact area [m], p >= 2
     normal : inward normal shared by the patch
+    friction : Coulomb coefficient of every contact
+    model : contact model of every contact
+    torsional_friction : gamma [m] of every contact (soft finger)
+    tangent : optional first tangent of every contact (3D)
 
     Raises
     ------

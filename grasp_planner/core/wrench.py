@@ -1,4 +1,5 @@
-"""Friction cones, primitive wrenches and the grasp map (sections 5.1.2-5.1.3).
+"""
+Friction cones, primitive wrenches and the grasp map (sections 5.1.2-5.1.3).
 
 Everything here is in the object frame; conventions are in :mod:`grasp_planner.core`.
 """
@@ -27,7 +28,7 @@ def cross2(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def skew(vector: FloatArray) -> FloatArray:
-    """(3, 3) matrix with skew(a) @ b == cross(a, b)."""
+    """Return the (3, 3) cross-product matrix S of a vector: S @ b == cross(vector, b)."""
     x, y, z = vector
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
@@ -38,7 +39,8 @@ def edge_angles(cone_edges: int) -> FloatArray:
 
 
 def cone_edge_forces(contact: Contact, cone_edges: int = 8) -> FloatArray:
-    """Primitive forces of a contact's linearized friction cone, in the object frame.
+    """
+    Primitive forces of a contact's linearized friction cone, in the object frame.
 
     Each has unit normal component: f_j = n + mu (cos theta_j t1 + sin theta_j t2). A
     frictionless contact has the single force n; a planar contact with friction the two exact
@@ -64,7 +66,8 @@ def cone_edge_forces(contact: Contact, cone_edges: int = 8) -> FloatArray:
 
 def contact_primitive_wrenches(contact: Contact, center_of_mass: FloatArray,
                                cone_edges: int = 8, torque_scale: float = 1.0) -> FloatArray:
-    """Primitive wrenches w_ij = [f_ij; lambda (d_i x f_ij)] of one contact (eq. 5.1).
+    """
+    Primitive wrenches w_ij = [f_ij; lambda (d_i x f_ij)] of one contact (eq. 5.1).
 
     A soft finger contributes each edge twice, with torque parts
     lambda (d_i x f_ij +- gamma_i n_i).
@@ -89,13 +92,14 @@ def contact_primitive_wrenches(contact: Contact, center_of_mass: FloatArray,
 
 def primitive_wrenches(grasp: Grasp, cone_edges: int = 8,
                        torque_scale: Optional[float] = None) -> tuple[FloatArray, IntArray]:
-    """All primitive wrenches of a grasp, the points whose convex hull is the wrench hull.
+    """
+    All primitive wrenches of a grasp, the points whose convex hull is the wrench hull.
 
     Parameters
     ----------
     grasp : the grasp
     cone_edges : m, edges per linearized cone (3D)
-    torque_scale : lambda; defaults to ``grasp.torque_scale``
+    torque_scale : lambda [1/m]; defaults to ``grasp.torque_scale``
 
     Returns
     -------
@@ -112,7 +116,8 @@ def primitive_wrenches(grasp: Grasp, cone_edges: int = 8,
 
 
 def wrench_basis(contact: Contact, center_of_mass: FloatArray) -> FloatArray:
-    """Wrench basis G_i mapping contact-frame force variables to the object wrench.
+    """
+    Wrench basis G_i mapping contact-frame force variables to the object wrench.
 
     Physical torques (no torque scale), as force optimization needs. The variables are
     ``[fz]`` (frictionless), ``[fx, fy, fz]`` (hard finger; planar ``[ft, fn]``) and
@@ -140,7 +145,8 @@ def wrench_basis(contact: Contact, center_of_mass: FloatArray) -> FloatArray:
 
 
 def grasp_map(grasp: Grasp) -> FloatArray:
-    """Grasp map G = [G_1 ... G_k] of eq. 5.2, physical torques.
+    """
+    Grasp map G = [G_1 ... G_k] of eq. 5.2, physical torques.
 
     Returns
     -------
