@@ -1,0 +1,753 @@
+"""
+Grasp force optimization (section 5.3, problem 5.5; Boyd and Wegbreit 2007).
+
+Find contact forces f_1..f_k that apply a requested wrench ``w`` to the object::
+
+    minimize    J(f_1, ..., f_k)
+    subject to  ||(f_x, f_y)|| <= mu_i f_z,  f_z >= 0       (exact friction cone, per contact)
+                |tau_n| <= gamma_i f_z                       (soft finger torsion)
+                f_z <= max_normal_force                      (optional limit C)
+                G f = w                                      (wrench equation, exact)
+
+with ``J = max_i ||f_i||`` ('min_max_force', the default), ``sum_i ||f_i||^2``
+('min_sum_squares') or ``0`` ('feasibility'). ``||f_i||`` is the norm of the 3 force
+components; the soft-finger torsion is limited but never part of ``J``, since newtons and
+newton metres do not add up. ``G`` is :func:`grasp_planner.core.wrench.grasp_map` with physical
+torques (conventions in :mod:`grasp_planner.core`).
+
+:func:`optimize_forces` and :class:`ForceOptimizer` solve this second-order cone program exactly
+with Clarabel. :func:`optimize_forces_linearized` solves the sum-of-squares problem over the
+inner pyramidal cone with OSQP: an approximation (see its docstring).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+import enum
+import math
+import time
+from typing import Any, Optional, Union
+import warnings
+
+from grasp_planner.core._typing import ArrayLike, FloatArray, IntArray
+from grasp_planner.core.contact import ContactModel, Grasp
+from grasp_planner.core.errors import InvalidInputError, SolverError
+from grasp_planner.core.wrench import check_cone_edges, contact_force_slices, grasp_map
+import numpy as np
+import scipy.sparse as sparse
+
+#: Clarabel tolerances (absolute and relative duality gap, feasibility, infeasibility
+#: certificates) and iteration limit used by every exact solve.
+CLARABEL_TOLERANCE = 1e-8
+CLARABEL_MAX_ITERATIONS = 200
+#: OSQP tolerances and iteration limit of the linearized QP (solution polishing is enabled).
+OSQP_TOLERANCE = 1e-9
+OSQP_MAX_ITERATIONS = 20000
+
+
+class SolveStatus(str, enum.Enum):
+    """
+    Outcome of a force optimization; compare with the enum or its string value.
+
+    Only ``OPTIMAL`` means the forces solve the problem to the solver's tolerances.
+    ``INACCURATE`` carries the solver's best (finite) point, accurate to the solver's reduced
+    tolerances only. Every other status carries zero forces.
+    """
+
+    OPTIMAL = 'optimal'
+    INACCURATE = 'inaccurate'
+    INFEASIBLE = 'infeasible'
+    MAX_ITERATIONS = 'max_iterations'
+    NUMERICAL_ERROR = 'numerical_error'
+    FAILED = 'failed'
+
+
+class ForceObjective(str, enum.Enum):
+    """The objective J of problem 5.5; the string values are accepted everywhere."""
+
+    MIN_MAX_FORCE = 'min_max_force'
+    MIN_SUM_SQUARES = 'min_sum_squares'
+    FEASIBILITY = 'feasibility'
+
+
+@dataclass(frozen=True, eq=False)
+class ForceSolution:
+    """
+    Contact forces found by a force optimization, and how the solve went.
+
+    Attributes
+    ----------
+    status : SolveStatus
+        The source of truth (see also :attr:`ok`).
+    forces : (k, 3) float [N]
+        Per-contact forces in contact frames: columns x = t1, y = t2, z = inward normal
+        component. Planar grasps use ``[f_t, 0, f_n]`` (t = rot90(n)); a frictionless contact
+        ``[0, 0, f_n]``.
+    torsion : (k,) float [N m]
+        Torsion about each normal (0 unless soft finger).
+    world_forces : (k, 3) float [N]
+        The same forces in the object frame (planar: ``[f_x, f_y, 0]``).
+    world_torsion : (k, 3) float [N m]
+        The torsion as an object-frame torque ``tau_i n_i``.
+    objective : float
+        J evaluated at the returned forces: the optimum when ``ok``, 0.0 for the zero forces of
+        a failed solve; never inf or NaN.
+    residual : float
+        ``||G f - w||`` of the returned forces (``||w||`` for zero forces).
+    iterations : int
+        Solver iterations.
+    solve_time : float [s]
+        Wall time: problem set-up and solve for :func:`optimize_forces` and
+        :func:`optimize_forces_linearized`, data update and solve for
+        :meth:`ForceOptimizer.solve`.
+
+    Every array is finite and read-only. For 'min_max_force' the optimal forces of the
+    contacts that are not the most loaded need not be unique: the solver returns one optimum.
+
+    """
+
+    status: SolveStatus
+    forces: FloatArray
+    torsion: FloatArray
+    world_forces: FloatArray
+    world_torsion: FloatArray
+    objective: float
+    residual: float
+    iterations: int = 0
+    solve_time: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        """True when the status is ``OPTIMAL``."""
+        return self.status is SolveStatus.OPTIMAL
+
+    @property
+    def max_contact_force(self) -> float:
+        """Largest contact force magnitude ``max_i ||f_i||`` [N] (0.0 for zero forces)."""
+        return float(np.sqrt(np.max(np.einsum('ij,ij->i', self.forces, self.forces))))
+
+    @property
+    def normal_forces(self) -> FloatArray:
+        """(k,) float [N], normal components f_z."""
+        return self.forces[:, 2]
+
+
+def _check_objective(objective: Union[ForceObjective, str]) -> ForceObjective:
+    try:
+        return ForceObjective(objective)
+    except ValueError as error:
+        choices = ', '.join(o.value for o in ForceObjective)
+        raise InvalidInputError(
+            f'objective must be one of {choices}, got {objective!r}') from error
+
+
+def _check_max_normal_force(max_normal_force: Optional[float]) -> Optional[float]:
+    if max_normal_force is None:
+        return None
+    if isinstance(max_normal_force, bool):
+        raise InvalidInputError(f'max_normal_force must be None or a number > 0, '
+                                f'got {max_normal_force!r}')
+    try:
+        bound = float(max_normal_force)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f'max_normal_force must be None or a number > 0, '
+                                f'got {max_normal_force!r}') from error
+    if not math.isfinite(bound) or bound <= 0.0:
+        raise InvalidInputError(f'max_normal_force must be None (unbounded) or finite and > 0, '
+                                f'got {max_normal_force!r}')
+    return bound
+
+
+def _check_grasp(grasp: Grasp) -> Grasp:
+    if not isinstance(grasp, Grasp):
+        raise InvalidInputError(f'grasp must be a Grasp, got {type(grasp).__name__}')
+    return grasp
+
+
+def _check_wrench(wrench: ArrayLike, size: int) -> FloatArray:
+    try:
+        array = np.asarray(wrench, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(f'wrench must be a numeric vector: {error}') from error
+    if array.shape != (size,):
+        raise InvalidInputError(f'wrench must have shape ({size},), got {array.shape}')
+    if not np.all(np.isfinite(array)):
+        raise InvalidInputError(f'wrench must be finite, got {array.tolist()}')
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class _Layout:
+    """
+    Index maps from a stacked contact-variable vector (grasp_map columns) to results.
+
+    ``padded`` is the stacked vector with one trailing 0.0 appended, so absent components
+    (tangential forces of a frictionless contact, planar y, non-soft torsion) gather zeros.
+    """
+
+    grasp_map: FloatArray          # (n, N)
+    force_index: IntArray          # (k, 3) into padded
+    torsion_index: IntArray        # (k,) into padded
+    outputs: FloatArray            # (6k + n, N + 1): padded -> [world forces, torsion, G f]
+    num_contacts: int              # k
+    num_variables: int             # N
+
+
+def _layout(grasp: Grasp) -> _Layout:
+    contacts = grasp.contacts
+    slices = contact_force_slices(contacts)
+    count = len(contacts)
+    total = slices[-1].stop
+    force_index = np.full((count, 3), total, dtype=np.intp)
+    torsion_index = np.full(count, total, dtype=np.intp)
+    rotations = np.zeros((count, 3, 3))
+    normals = np.zeros((count, 3))
+    for i, (contact, cols) in enumerate(zip(contacts, slices)):
+        start = cols.start
+        if contact.model is ContactModel.FRICTIONLESS:
+            force_index[i, 2] = start
+        elif contact.dim == 2:
+            force_index[i, [0, 2]] = [start, start + 1]
+        else:
+            force_index[i] = [start, start + 1, start + 2]
+        if contact.model is ContactModel.SOFT_FINGER:
+            torsion_index[i] = start + 3
+        if contact.dim == 2:
+            rotations[i, :2, 0] = contact.rotation[:, 0]
+            rotations[i, :2, 2] = contact.rotation[:, 1]
+            normals[i, :2] = contact.normal
+        else:
+            rotations[i] = contact.rotation
+            normals[i] = contact.normal
+    matrix = grasp_map(grasp)
+    # One matrix maps the padded variables to world forces, world torsion and G f, so a
+    # solution costs a single small product instead of one numpy call per output.
+    outputs = np.zeros((6 * count + matrix.shape[0], total + 1))
+    rows = np.arange(3 * count).reshape(count, 3)
+    for j in range(3):
+        np.add.at(outputs, (rows, force_index[:, j:j + 1]), rotations[:, :, j])
+    np.add.at(outputs, (rows + 3 * count, torsion_index[:, np.newaxis]), normals)
+    outputs[6 * count:, :total] = matrix
+    outputs[:, total] = 0.0
+    for array in (force_index, torsion_index, outputs, matrix):
+        array.setflags(write=False)
+    return _Layout(matrix, force_index, torsion_index, outputs, count, total)
+
+
+def _objective_value(objective: ForceObjective, forces: FloatArray) -> float:
+    if objective is ForceObjective.FEASIBILITY:
+        return 0.0
+    squares = (forces * forces).sum(axis=1)
+    if objective is ForceObjective.MIN_SUM_SQUARES:
+        return float(squares.sum())
+    return math.sqrt(float(squares.max()))
+
+
+def _make_solution(layout: _Layout, objective: ForceObjective, status: SolveStatus,
+                   padded: Optional[FloatArray], wrench: FloatArray, iterations: int,
+                   solve_time: float) -> ForceSolution:
+    """
+    Assemble a ForceSolution from the padded stacked variables (None: zero forces).
+
+    ``padded`` is the (N + 1,) stacked contact variables followed by a 0.0 (see _Layout).
+    """
+    zero = padded is None or not bool(np.isfinite(padded).all())
+    if zero:
+        if status in (SolveStatus.OPTIMAL, SolveStatus.INACCURATE):
+            status = SolveStatus.NUMERICAL_ERROR
+        padded = np.zeros(layout.num_variables + 1)
+    assert padded is not None
+    count = layout.num_contacts
+    forces = padded[layout.force_index]
+    torsion = padded[layout.torsion_index]
+    mapped = layout.outputs @ padded
+    world_forces = mapped[:3 * count].reshape(count, 3)
+    world_torsion = mapped[3 * count:6 * count].reshape(count, 3)
+    error = mapped[6 * count:] - wrench
+    residual = math.sqrt(float(error @ error))
+    value = 0.0 if zero else _objective_value(objective, forces)
+    for array in (forces, torsion, world_forces, world_torsion):
+        array.setflags(write=False)
+    return ForceSolution(status, forces, torsion, world_forces, world_torsion, value, residual,
+                         int(iterations), float(solve_time))
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact SOCP with Clarabel
+
+
+@dataclass(frozen=True, eq=False)
+class _Socp:
+    """
+    Clarabel data of problem 5.5: min 1/2 x'Px + q'x s.t. b - A x in K.
+
+    Rows are ordered zero cone (the n wrench rows first), nonnegative cone, then one second-order
+    cone per friction cone and per epigraph constraint ``||f_i|| <= s``.
+    """
+
+    P: Any                 # (V, V) scipy CSC, upper triangle
+    q: FloatArray          # (V,)
+    A: Any                 # (M, V) scipy CSC
+    b: FloatArray          # (M,) with zeros in the n wrench rows
+    cones: list[Any]
+    wrench_rows: int       # n
+
+
+class _Rows:
+    """Triplet accumulator for the rows of one cone type."""
+
+    def __init__(self) -> None:
+        self.rows: list[int] = []
+        self.cols: list[int] = []
+        self.vals: list[float] = []
+        self.rhs: list[float] = []
+
+    def add(self, entries: list[tuple[int, float]], rhs: float = 0.0) -> None:
+        row = len(self.rhs)
+        for col, val in entries:
+            self.rows.append(row)
+            self.cols.append(col)
+            self.vals.append(val)
+        self.rhs.append(rhs)
+
+
+def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
+                max_normal_force: Optional[float]) -> _Socp:
+    import clarabel
+
+    n = grasp.wrench_dim
+    total = layout.num_variables
+    epigraph = objective is ForceObjective.MIN_MAX_FORCE
+    num_vars = total + 1 if epigraph else total
+    s_col = total
+    zero = _Rows()
+    nonneg = _Rows()
+    socs: list[_Rows] = []
+    for cols, contact in zip(contact_force_slices(grasp.contacts), grasp.contacts):
+        start = cols.start
+        mu = contact.friction
+        if contact.model is ContactModel.FRICTIONLESS:
+            normal = start
+            force_cols = [start]
+        elif contact.dim == 2:
+            normal = start + 1
+            force_cols = [start, start + 1]
+            if mu > 0.0:
+                nonneg.add([(normal, -mu), (start, 1.0)])
+                nonneg.add([(normal, -mu), (start, -1.0)])
+            else:
+                zero.add([(start, 1.0)])
+        else:
+            normal = start + 2
+            force_cols = [start, start + 1, start + 2]
+            if mu > 0.0:
+                cone = _Rows()
+                cone.add([(normal, -mu)])
+                cone.add([(start, -1.0)])
+                cone.add([(start + 1, -1.0)])
+                socs.append(cone)
+            else:
+                zero.add([(start, 1.0)])
+                zero.add([(start + 1, 1.0)])
+        if contact.model is ContactModel.SOFT_FINGER:
+            gamma = contact.torsional_friction
+            torsion = start + 3
+            if gamma > 0.0:
+                nonneg.add([(normal, -gamma), (torsion, 1.0)])
+                nonneg.add([(normal, -gamma), (torsion, -1.0)])
+            else:
+                zero.add([(torsion, 1.0)])
+        # Explicit even where mu f_z >= ||f_t|| implies it: with a tiny mu the cone's tolerance
+        # would let f_z go negative.
+        nonneg.add([(normal, -1.0)])
+        if max_normal_force is not None:
+            nonneg.add([(normal, 1.0)], max_normal_force)
+        if epigraph:
+            if len(force_cols) == 1:
+                nonneg.add([(s_col, -1.0), (force_cols[0], 1.0)])
+            else:
+                cone = _Rows()
+                cone.add([(s_col, -1.0)])
+                for col in force_cols:
+                    cone.add([(col, -1.0)])
+                socs.append(cone)
+
+    matrix = layout.grasp_map
+    eq_rows, eq_cols = np.nonzero(np.ones_like(matrix))
+    row_blocks = [eq_rows, np.asarray(zero.rows, dtype=np.intp) + n]
+    col_blocks = [eq_cols, np.asarray(zero.cols, dtype=np.intp)]
+    val_blocks = [matrix.reshape(-1), np.asarray(zero.vals)]
+    rhs_blocks = [np.zeros(n), np.asarray(zero.rhs)]
+    offset = n + len(zero.rhs)
+    cones: list[Any] = [clarabel.ZeroConeT(offset)]
+    blocks = [nonneg] + socs
+    for index, block in enumerate(blocks):
+        if index == 0 and not block.rhs:
+            continue
+        row_blocks.append(np.asarray(block.rows, dtype=np.intp) + offset)
+        col_blocks.append(np.asarray(block.cols, dtype=np.intp))
+        val_blocks.append(np.asarray(block.vals))
+        rhs_blocks.append(np.asarray(block.rhs))
+        offset += len(block.rhs)
+        cones.append(clarabel.NonnegativeConeT(len(block.rhs)) if index == 0
+                     else clarabel.SecondOrderConeT(len(block.rhs)))
+    a_matrix = _csc(np.concatenate(row_blocks), np.concatenate(col_blocks),
+                    np.concatenate(val_blocks), (offset, num_vars))
+    q = np.zeros(num_vars)
+    if epigraph:
+        q[s_col] = 1.0
+    if objective is ForceObjective.MIN_SUM_SQUARES:
+        squared = np.sort(layout.force_index[layout.force_index < total])
+        p_matrix = _csc(squared, squared, np.full(squared.shape, 2.0), (num_vars, num_vars))
+    else:
+        p_matrix = _csc(np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0),
+                        (num_vars, num_vars))
+    return _Socp(p_matrix, q, a_matrix, np.concatenate(rhs_blocks), cones, n)
+
+
+def _csc(rows: IntArray, cols: IntArray, vals: FloatArray, shape: tuple[int, int]) -> Any:
+    """CSC matrix from unique triplets, sorted here (cheaper than scipy's COO conversion)."""
+    order = np.lexsort((rows, cols))
+    indptr = np.zeros(shape[1] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=shape[1]), out=indptr[1:])
+    return sparse.csc_matrix((vals[order], rows[order].astype(np.int64), indptr), shape=shape)
+
+
+def _clarabel_settings() -> Any:
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    # Presolve only drops rows with infinite bounds (there are none) but forbids data updates.
+    settings.presolve_enable = False
+    settings.max_iter = CLARABEL_MAX_ITERATIONS
+    settings.tol_gap_abs = CLARABEL_TOLERANCE
+    settings.tol_gap_rel = CLARABEL_TOLERANCE
+    settings.tol_feas = CLARABEL_TOLERANCE
+    settings.tol_infeas_abs = CLARABEL_TOLERANCE
+    settings.tol_infeas_rel = CLARABEL_TOLERANCE
+    return settings
+
+
+def _clarabel_status_map() -> dict[Any, SolveStatus]:
+    import clarabel
+
+    status = clarabel.SolverStatus
+    return {
+        status.Solved: SolveStatus.OPTIMAL,
+        status.AlmostSolved: SolveStatus.INACCURATE,
+        status.PrimalInfeasible: SolveStatus.INFEASIBLE,
+        status.AlmostPrimalInfeasible: SolveStatus.INFEASIBLE,
+        status.MaxIterations: SolveStatus.MAX_ITERATIONS,
+        status.NumericalError: SolveStatus.NUMERICAL_ERROR,
+        status.InsufficientProgress: SolveStatus.NUMERICAL_ERROR,
+    }
+
+
+class ForceOptimizer:
+    """
+    Problem 5.5 for one grasp, set up once and re-solved for many wrenches.
+
+    The Clarabel solver, its sparse matrices and its KKT factorization structure are built once
+    in the constructor; :meth:`solve` only overwrites the wrench rows of the constraint
+    right-hand side in place (``DefaultSolver.update(b=...)``) and re-solves. Clarabel is an
+    interior point method without warm starts, so each solve starts from Clarabel's own
+    initial point, and the answer is bit for bit that of :func:`optimize_forces`.
+
+    Parameters
+    ----------
+    grasp : Grasp
+        Its contact models, friction and torsional friction define the cones.
+    objective : str or ForceObjective
+        'min_max_force' (default), 'min_sum_squares' or 'feasibility', as in
+        :func:`optimize_forces`.
+    max_normal_force : float or None [N]
+        Per-contact bound on f_z, > 0; None for unbounded (the node maps its parameter value 0
+        to None).
+
+    Raises
+    ------
+    InvalidInputError
+        (a ValueError) naming 'grasp', 'objective' or 'max_normal_force'.
+    SolverError
+        when Clarabel rejects the problem data.
+
+    Notes
+    -----
+    The optimizer holds a mutable solver: use one instance per thread.
+
+    """
+
+    def __init__(self, grasp: Grasp, objective: Union[ForceObjective, str] = 'min_max_force',
+                 max_normal_force: Optional[float] = None) -> None:
+        self._grasp = _check_grasp(grasp)
+        self._objective = _check_objective(objective)
+        self._max_normal_force = _check_max_normal_force(max_normal_force)
+        self._layout = _layout(grasp)
+        self._socp = _build_socp(grasp, self._layout, self._objective, self._max_normal_force)
+        self._statuses = _clarabel_status_map()
+        self._rows = np.arange(self._socp.wrench_rows, dtype=np.intp)
+        self._solver = _new_solver(self._socp, self._socp.b)
+        if not self._solver.is_data_update_allowed():
+            raise SolverError('Clarabel does not allow data updates with these settings')
+
+    @property
+    def grasp(self) -> Grasp:
+        """The grasp the optimizer was built for."""
+        return self._grasp
+
+    @property
+    def objective(self) -> ForceObjective:
+        """The objective J."""
+        return self._objective
+
+    @property
+    def max_normal_force(self) -> Optional[float]:
+        """Per-contact normal force bound [N], None when unbounded."""
+        return self._max_normal_force
+
+    def solve(self, wrench: ArrayLike) -> ForceSolution:
+        """
+        Solve for the contact forces that apply ``wrench`` to the object.
+
+        Parameters
+        ----------
+        wrench : (n,) float [N, N m]
+            The wrench the contacts must apply about the centre of mass, in the object frame,
+            force first; n = 6, or 3 in the plane. To hold the object against an external
+            wrench w_ext, pass -w_ext.
+
+        Returns
+        -------
+        ForceSolution
+
+        Raises
+        ------
+        InvalidInputError
+            naming 'wrench' for a wrong shape or non-finite values.
+        SolverError
+            when Clarabel raises.
+
+        """
+        target = _check_wrench(wrench, self._socp.wrench_rows)
+        start = time.perf_counter()
+        try:
+            self._solver.update(b=(self._rows, target))
+            result = self._solver.solve()
+        except Exception as error:  # noqa: B902 - Clarabel raises plain exceptions
+            raise SolverError(f'Clarabel failed: {error}') from error
+        elapsed = time.perf_counter() - start
+        return _clarabel_solution(self._layout, self._objective, self._statuses, result,
+                                  target, elapsed)
+
+
+def _new_solver(socp: _Socp, rhs: FloatArray) -> Any:
+    import clarabel
+
+    try:
+        return clarabel.DefaultSolver(socp.P, socp.q, socp.A, rhs, socp.cones,
+                                      _clarabel_settings())
+    except Exception as error:  # noqa: B902 - Clarabel raises plain exceptions
+        raise SolverError(f'Clarabel rejected the problem: {error}') from error
+
+
+def _clarabel_solution(layout: _Layout, objective: ForceObjective,
+                       statuses: dict[Any, SolveStatus], result: Any, wrench: FloatArray,
+                       elapsed: float) -> ForceSolution:
+    status = statuses.get(result.status, SolveStatus.FAILED)
+    padded = None
+    if status in (SolveStatus.OPTIMAL, SolveStatus.INACCURATE):
+        values = result.x[:layout.num_variables]
+        values.append(0.0)
+        padded = np.array(values, dtype=np.float64)
+    return _make_solution(layout, objective, status, padded, wrench, result.iterations,
+                          elapsed)
+
+
+def optimize_forces(grasp: Grasp, wrench: ArrayLike,
+                    objective: Union[ForceObjective, str] = 'min_max_force',
+                    max_normal_force: Optional[float] = None) -> ForceSolution:
+    """
+    Solve grasp force optimization (problem 5.5) exactly, as a second-order cone program.
+
+    Variables are the stacked contact-frame force variables of the grasp map (``[f_z]``,
+    ``[f_x, f_y, f_z]``, planar ``[f_t, f_n]``, soft ``[f_x, f_y, f_z, tau_n]``) plus, for
+    'min_max_force', an epigraph variable s. Constraints: ``G f = w`` (zero cone); per contact
+    the friction cone ``(mu f_z, f_x, f_y)`` in a 3-dimensional second-order cone (planar: the
+    exact two inequalities ``|f_t| <= mu f_n``; mu = 0: tangential forces fixed to 0),
+    ``f_z >= 0``, the torsion limit ``|tau_n| <= gamma f_z`` as two inequalities,
+    ``f_z <= max_normal_force`` when given, and for 'min_max_force' ``||f_i|| <= s``
+    (a second-order cone; ``f_z <= s`` for a frictionless contact). Clarabel's settings:
+    tolerances :data:`CLARABEL_TOLERANCE` (gap, feasibility, infeasibility),
+    :data:`CLARABEL_MAX_ITERATIONS` iterations, no presolve.
+
+    Parameters
+    ----------
+    grasp : Grasp
+        The grasp; contact models, friction and torsional friction define the cones.
+    wrench : (n,) float [N, N m]
+        The wrench the contacts must apply about the centre of mass, in the object frame,
+        force first; n = 6, or 3 in the plane. To hold against an external wrench w_ext, pass
+        -w_ext.
+    objective : str or ForceObjective
+        'min_max_force' (J = max_i ||f_i||, the default), 'min_sum_squares'
+        (J = sum_i ||f_i||^2, torsion excluded) or 'feasibility' (J = 0).
+    max_normal_force : float or None [N]
+        Per-contact bound on f_z, > 0; None for unbounded.
+
+    Returns
+    -------
+    ForceSolution
+        Status 'optimal', 'infeasible' (zero forces) or a failure word (zero forces, except
+        'inaccurate').
+
+    Raises
+    ------
+    InvalidInputError
+        naming 'grasp', 'wrench', 'objective' or 'max_normal_force'.
+    SolverError
+        when Clarabel raises.
+
+    """
+    grasp = _check_grasp(grasp)
+    _check_wrench(wrench, grasp.wrench_dim)
+    start = time.perf_counter()
+    # The same path as a ForceOptimizer (build with zero wrench rows, update, solve), so both
+    # give bit-identical answers.
+    solution = ForceOptimizer(grasp, objective, max_normal_force).solve(wrench)
+    return dataclasses.replace(solution, solve_time=time.perf_counter() - start)
+
+
+# ---------------------------------------------------------------------------------------------
+# Linearized cone QP with OSQP
+
+
+def _edge_map(grasp: Grasp, cone_edges: int) -> Any:
+    """
+    Sparse M (N, V) with stacked contact variables = M @ edge weights (all weights >= 0).
+
+    Contact-frame edges have unit normal component: ``[mu cos theta_j, mu sin theta_j, 1]``
+    (3D), ``[+-mu, 1]`` (planar), ``[1]`` (frictionless). A soft finger has each edge twice,
+    with torsion ``+gamma`` and ``-gamma`` per unit normal force.
+    """
+    theta = 2.0 * np.pi * np.arange(cone_edges) / cone_edges
+    blocks = []
+    for contact in grasp.contacts:
+        mu = contact.friction
+        if contact.model is ContactModel.FRICTIONLESS:
+            blocks.append(np.ones((1, 1)))
+        elif contact.dim == 2:
+            blocks.append(np.array([[mu, -mu], [1.0, 1.0]]))
+        else:
+            edges = np.vstack([mu * np.cos(theta), mu * np.sin(theta), np.ones(cone_edges)])
+            if contact.model is ContactModel.SOFT_FINGER:
+                gamma = contact.torsional_friction * np.ones((1, cone_edges))
+                edges = np.block([[edges, edges], [gamma, -gamma]])
+            blocks.append(edges)
+    return sparse.block_diag(blocks, format='csc')
+
+
+_OSQP_STATUS = {
+    'solved': SolveStatus.OPTIMAL,
+    'solved inaccurate': SolveStatus.INACCURATE,
+    'primal infeasible': SolveStatus.INFEASIBLE,
+    'primal infeasible inaccurate': SolveStatus.INFEASIBLE,
+    'maximum iterations reached': SolveStatus.MAX_ITERATIONS,
+}
+
+
+def optimize_forces_linearized(grasp: Grasp, wrench: ArrayLike, cone_edges: int = 8,
+                               max_normal_force: Optional[float] = None, *,
+                               warm_start: Optional[ForceSolution] = None) -> ForceSolution:
+    """
+    Approximate 'min_sum_squares' force optimization over linearized friction cones.
+
+    Each contact force is a nonnegative combination of its m cone edges (DESIGN section 2:
+    unit normal component, so the normal force is the sum of the weights); a soft finger has
+    each edge twice with torsion ``+-gamma`` per unit normal force, which is the exact torsion
+    limit. The QP minimizes ``sum_i ||f_i||^2`` (torsion excluded, as in
+    :func:`optimize_forces`) subject to ``G f = w``, weights >= 0 and, when given,
+    ``f_z <= max_normal_force``; it is solved by OSQP through qpsolvers (tolerances
+    :data:`OSQP_TOLERANCE`, polishing on).
+
+    This is an APPROXIMATION of the exact problem. The pyramid is inscribed in the friction
+    cone, so the QP can be infeasible when the exact cone problem is feasible, and its optimum
+    is never below the exact 'min_sum_squares' optimum. The pyramid contains the exact cone of
+    friction ``mu cos(pi / m)``, so the optimum is at most that cone's exact optimum. Planar
+    cones have two exact edges and are not approximated.
+
+    Parameters
+    ----------
+    grasp : Grasp
+        The grasp.
+    wrench : (n,) float [N, N m]
+        The wrench the contacts must apply, as for :func:`optimize_forces`.
+    cone_edges : int
+        m >= 3, edges per 3D friction cone.
+    max_normal_force : float or None [N]
+        Per-contact bound on f_z, > 0; None for unbounded.
+    warm_start : ForceSolution or None
+        A previous solution for the same grasp: its forces, mapped to edge weights by least
+        squares, are OSQP's initial guess.
+
+    Returns
+    -------
+    ForceSolution
+
+    Raises
+    ------
+    InvalidInputError
+        naming 'grasp', 'wrench', 'cone_edges', 'max_normal_force' or 'warm_start'.
+    SolverError
+        when OSQP or qpsolvers raises.
+
+    """
+    import qpsolvers
+
+    grasp = _check_grasp(grasp)
+    edges = check_cone_edges(cone_edges)
+    bound = _check_max_normal_force(max_normal_force)
+    target = _check_wrench(wrench, grasp.wrench_dim)
+    layout = _layout(grasp)
+    edge_map = _edge_map(grasp, edges)
+    num_weights = edge_map.shape[1]
+    force_rows = layout.force_index[layout.force_index < layout.num_variables]
+    to_forces = edge_map[np.sort(force_rows)]
+    hessian = sparse.csc_matrix(2.0 * (to_forces.T @ to_forces))
+    normal_rows = edge_map[layout.force_index[:, 2]]
+    inequality = None if bound is None else sparse.csc_matrix(normal_rows)
+    upper = None if bound is None else np.full(grasp.num_contacts, bound)
+    initial = None
+    if warm_start is not None:
+        if not isinstance(warm_start, ForceSolution) or warm_start.forces.shape != (
+                grasp.num_contacts, 3):
+            raise InvalidInputError('warm_start must be a ForceSolution of the same grasp')
+        previous = np.zeros(layout.num_variables + 1)
+        previous[layout.force_index] = warm_start.forces
+        previous[layout.torsion_index] = warm_start.torsion
+        guess = np.linalg.lstsq(edge_map.toarray(), previous[:-1], rcond=None)[0]
+        initial = np.maximum(guess, 0.0)
+    problem = qpsolvers.Problem(
+        hessian, np.zeros(num_weights), inequality, upper,
+        sparse.csc_matrix(layout.grasp_map @ edge_map), target, np.zeros(num_weights), None)
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')  # qpsolvers warns on failure; .status reports it
+            result = qpsolvers.solve_problem(
+                problem, solver='osqp', initvals=initial, eps_abs=OSQP_TOLERANCE,
+                eps_rel=OSQP_TOLERANCE, max_iter=OSQP_MAX_ITERATIONS, polishing=True)
+    except Exception as error:  # noqa: B902 - backends raise plain exceptions
+        raise SolverError(f'OSQP failed: {error}') from error
+    elapsed = time.perf_counter() - start
+    info = result.extras.get('info')
+    status_name = str(getattr(info, 'status', 'failed'))
+    status = _OSQP_STATUS.get(status_name, SolveStatus.FAILED)
+    padded: Optional[FloatArray] = None
+    if status in (SolveStatus.OPTIMAL, SolveStatus.INACCURATE) and result.x is not None:
+        padded = np.append(edge_map @ np.maximum(np.asarray(result.x, dtype=np.float64), 0.0),
+                           0.0)
+    iterations = int(getattr(info, 'iter', 0))
+    return _make_solution(layout, ForceObjective.MIN_SUM_SQUARES, status, padded, target,
+                          iterations, elapsed)

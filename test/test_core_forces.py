@@ -1,0 +1,764 @@
+"""
+Grasp force optimization, checked against hand derivations and independent cvxpy models.
+
+The cvxpy oracles build the wrench of each contact from its frame and lever arm directly
+(``f_world = R f``, ``tau = d x f_world + tau_n n``), not from the grasp map under test.
+"""
+
+import math
+
+import cvxpy as cp
+from grasp_factories import antipodal_pair, planar_pair, random_rotation, tripod
+from grasp_planner.core import Contact, ContactModel, Grasp, InvalidInputError
+from grasp_planner.core.forces import (
+    _clarabel_solution,
+    _clarabel_status_map,
+    _layout,
+    ForceObjective,
+    ForceOptimizer,
+    ForceSolution,
+    optimize_forces,
+    optimize_forces_linearized,
+    SolveStatus,
+)
+from hypothesis import given, HealthCheck, settings, strategies as st
+import numpy as np
+import pytest
+
+GRAVITY = 9.81
+#: Tolerances for checking returned solutions (Clarabel solves to 1e-8).
+CONE_TOL = 1e-6
+RESIDUAL_TOL = 1e-6
+
+
+# ---------------------------------------------------------------------------------------------
+# Grasps
+
+
+def weight(mass):
+    """Wrench the contacts must apply to hold `mass` [kg] against gravity along -z."""
+    return np.array([0.0, 0.0, mass * GRAVITY, 0.0, 0.0, 0.0])
+
+
+def box_grasp(model=ContactModel.HARD_FINGER, friction=0.6, torsional_friction=0.0, count=4):
+    """Contacts on four side faces and the bottom of a 10 cm box, tangents rotated."""
+    faces = [([0.05, 0.01, 0.0], [-1, 0, 0]), ([-0.05, -0.01, 0.02], [1, 0, 0]),
+             ([0.0, 0.05, -0.01], [0, -1, 0]), ([0.01, -0.05, 0.0], [0, 1, 0]),
+             ([0.0, 0.0, -0.05], [0, 0, 1])]
+    contacts = []
+    for index, (position, normal) in enumerate(faces[:count]):
+        normal = np.asarray(normal, dtype=float)
+        base = np.cross(normal, [0.3, 0.5, 0.8])
+        angle = 0.7 * index
+        tangent = math.cos(angle) * base + math.sin(angle) * np.cross(normal, base)
+        contacts.append(Contact(position, normal, friction, model, torsional_friction, tangent))
+    return Grasp(contacts, center_of_mass=[0.002, -0.001, 0.003])
+
+
+def mixed_grasp():
+    """Hard, soft and frictionless contacts with different coefficients."""
+    return Grasp([
+        Contact([0.05, 0.0, 0.0], [-1, 0.1, 0], 0.4, 'hard_finger'),
+        Contact([-0.05, 0.01, 0.0], [1, 0, 0.1], 0.7, 'soft_finger', 0.01),
+        Contact([0.0, 0.05, 0.01], [0, -1, 0], 0.0, 'frictionless'),
+        Contact([0.0, -0.05, 0.0], [0, 1, 0], 0.5, 'soft_finger', 0.005),
+    ], center_of_mass=[0.0, 0.0, 0.01])
+
+
+def planar_triangle(friction=0.4):
+    """Three planar frictional contacts around the origin."""
+    angles = np.array([0.1, 2.2, 4.3])
+    return Grasp([Contact(0.1 * np.array([math.cos(a), math.sin(a)]),
+                          [-math.cos(a), -math.sin(a)], friction) for a in angles],
+                 center_of_mass=[0.01, 0.0])
+
+
+ORACLE_GRASPS = {
+    'tripod_hard': lambda: tripod(0.5),
+    'box_hard': lambda: box_grasp(),
+    'box_soft': lambda: box_grasp(ContactModel.SOFT_FINGER, 0.5, 0.01, count=5),
+    'mixed': mixed_grasp,
+    'planar': planar_triangle,
+}
+
+
+def random_wrenches(grasp, count, seed, scale=5.0):
+    """Random wrenches with forces of `scale` [N] and torques of lever-arm size."""
+    rng = np.random.default_rng(seed)
+    if grasp.wrench_dim == 3:
+        return rng.normal(size=(count, 3)) * [scale, scale, 0.05 * scale]
+    return rng.normal(size=(count, 6)) * np.repeat([scale, 0.05 * scale], 3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Independent checks
+
+
+def assert_valid_solution(grasp, solution, wrench, max_normal_force=None):
+    """Check that an optimal solution satisfies every constraint of problem 5.5."""
+    assert solution.status == 'optimal' and solution.ok
+    k = grasp.num_contacts
+    for array in (solution.forces, solution.world_forces, solution.world_torsion):
+        assert array.shape == (k, 3) and np.all(np.isfinite(array))
+    assert solution.torsion.shape == (k,)
+    scale = max(1.0, float(np.max(np.abs(solution.forces))))
+    wrench_world = np.zeros(grasp.wrench_dim)
+    for i, contact in enumerate(grasp.contacts):
+        fx, fy, fz = solution.forces[i]
+        tau = solution.torsion[i]
+        lever = contact.position - grasp.center_of_mass
+        assert fz >= -CONE_TOL * scale
+        if contact.model is ContactModel.FRICTIONLESS:
+            assert fx == 0.0 and fy == 0.0
+        else:
+            assert math.hypot(fx, fy) <= contact.friction * fz + CONE_TOL * scale
+        if contact.model is ContactModel.SOFT_FINGER:
+            assert abs(tau) <= contact.torsional_friction * fz + CONE_TOL * scale
+        else:
+            assert tau == 0.0
+        if max_normal_force is not None:
+            assert fz <= max_normal_force * (1.0 + CONE_TOL)
+        if grasp.dim == 2:
+            assert fy == 0.0
+            world = fx * contact.rotation[:, 0] + fz * contact.rotation[:, 1]
+            np.testing.assert_allclose(solution.world_forces[i], [*world, 0.0], atol=1e-12)
+            torque = lever[0] * world[1] - lever[1] * world[0]
+            wrench_world += [world[0], world[1], torque]
+        else:
+            world = contact.rotation @ solution.forces[i]
+            np.testing.assert_allclose(solution.world_forces[i], world, atol=1e-12 * scale)
+            np.testing.assert_allclose(solution.world_torsion[i], tau * contact.normal,
+                                       atol=1e-15)
+            wrench_world += np.concatenate([world, np.cross(lever, world) + tau * contact.normal])
+    residual = float(np.linalg.norm(wrench_world - wrench))
+    assert residual <= RESIDUAL_TOL * max(1.0, float(np.linalg.norm(wrench)))
+    assert solution.residual == pytest.approx(residual, abs=1e-9)
+    norms = np.linalg.norm(solution.forces, axis=1)
+    assert solution.max_contact_force == pytest.approx(float(norms.max()))
+
+
+def assert_zero_solution(solution, grasp, wrench, status):
+    """Check that a failed solve carries its status and finite zeros, never NaN."""
+    assert solution.status == status and not solution.ok
+    for array in (solution.forces, solution.torsion, solution.world_forces,
+                  solution.world_torsion):
+        assert np.all(array == 0.0)
+    assert solution.forces.shape == (grasp.num_contacts, 3)
+    assert solution.objective == 0.0
+    assert solution.residual == pytest.approx(float(np.linalg.norm(wrench)))
+    assert solution.max_contact_force == 0.0
+    assert math.isfinite(solution.solve_time)
+
+
+class CvxpyModel:
+    """Problem 5.5 written in cvxpy from contact frames and lever arms (the oracle)."""
+
+    def __init__(self, grasp, max_normal_force=None, force_bound=None, friction_scale=1.0):
+        self.grasp = grasp
+        self.forces = []
+        self.constraints = []
+        self.wrench = cp.Parameter(grasp.wrench_dim)
+        total = 0
+        for contact in grasp.contacts:
+            lever = contact.position - grasp.center_of_mass
+            mu = contact.friction * friction_scale
+            if contact.dim == 2:
+                f = cp.Variable(2)   # [f_t, f_n]
+                world = contact.rotation @ f
+                torque = lever[0] * world[1] - lever[1] * world[0]
+                total = total + cp.hstack([world, cp.reshape(torque, (1,), order='C')])
+                normal = f[1]
+                if contact.model is ContactModel.FRICTIONLESS:
+                    self.constraints.append(f[0] == 0)
+                else:
+                    self.constraints.append(cp.abs(f[0]) <= mu * normal)
+            else:
+                f = cp.Variable(3)
+                normal = f[2]
+                if contact.model is ContactModel.FRICTIONLESS:
+                    self.constraints += [f[0] == 0, f[1] == 0]
+                else:
+                    self.constraints.append(cp.norm(f[:2]) <= mu * normal)
+                world = contact.rotation @ f
+                torque = skew(lever) @ world
+                if contact.model is ContactModel.SOFT_FINGER:
+                    tau = cp.Variable()
+                    self.constraints.append(cp.abs(tau) <= contact.torsional_friction * normal)
+                    torque = torque + tau * contact.normal
+                total = total + cp.hstack([world, torque])
+            self.constraints.append(normal >= 0)
+            if max_normal_force is not None:
+                self.constraints.append(normal <= max_normal_force)
+            if force_bound is not None:
+                self.constraints.append(cp.norm(f) <= force_bound)
+            self.forces.append(f)
+        self.constraints.append(total == self.wrench)
+
+    def solve(self, wrench, objective):
+        """Solve with the given objective; return (status, value)."""
+        self.wrench.value = np.asarray(wrench, dtype=float)
+        if objective == 'min_max_force':
+            cost = cp.max(cp.hstack([cp.norm(f) for f in self.forces]))
+        elif objective == 'min_sum_squares':
+            cost = cp.sum([cp.sum_squares(f) for f in self.forces])
+        else:
+            cost = cp.Constant(0.0)
+        problem = cp.Problem(cp.Minimize(cost), self.constraints)
+        problem.solve(solver=cp.CLARABEL)
+        return problem.status, problem.value
+
+    def feasible(self, wrench):
+        """Return whether some admissible forces apply the wrench."""
+        status, _ = self.solve(wrench, 'feasibility')
+        return status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+
+def skew(vector):
+    """Cross-product matrix of a 3-vector."""
+    x, y, z = vector
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def bisect_min_max_force(grasp, wrench, upper, tolerance=1e-7):
+    """
+    Find the smallest F with admissible forces, ||f_i|| <= F and G f = w, by bisection.
+
+    Each step asks cvxpy for the smallest ||G f - w|| over admissible forces with
+    ||f_i|| <= F: always feasible (f = 0) and zero exactly when F is large enough, which is
+    better posed than a pure feasibility problem at the threshold.
+    """
+    bound = cp.Parameter(nonneg=True)
+    model = CvxpyModel(grasp, force_bound=bound)
+    model.wrench.value = np.asarray(wrench, dtype=float)
+    equation = model.constraints.pop()
+    gap = equation.args[0] - equation.args[1]
+    problem = cp.Problem(cp.Minimize(cp.norm(gap)), model.constraints)
+    low, high = 0.0, upper
+    while high - low > tolerance * high:
+        bound.value = 0.5 * (low + high)
+        problem.solve(solver=cp.CLARABEL)
+        assert problem.status == cp.OPTIMAL
+        if problem.value <= 1e-7 * max(1.0, float(np.linalg.norm(wrench))):
+            high = bound.value
+        else:
+            low = bound.value
+    return high
+
+
+# ---------------------------------------------------------------------------------------------
+# Hand-derived cases
+
+
+@pytest.mark.parametrize('friction', [0.3, 0.5, 1.2])
+def test_antipodal_pair_holding_weight_matches_hand_derivation(friction):
+    # Two fingers squeeze along x; each carries m g / 2 upward by friction, so f_z >= m g / (2 mu)
+    # and the smallest largest force is (m g / 2) sqrt(1 + 1 / mu^2).
+    mass = 0.8
+    grasp = antipodal_pair(friction)
+    wrench = weight(mass)
+    solution = optimize_forces(grasp, wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    half = mass * GRAVITY / 2.0
+    assert solution.objective == pytest.approx(half * math.sqrt(1.0 + friction ** -2), rel=1e-6)
+    # The optimum is unique: equal normal forces, each finger carrying half the weight.
+    np.testing.assert_allclose(solution.world_forces,
+                               [[-half / friction, 0.0, half], [half / friction, 0.0, half]],
+                               atol=1e-5)
+    np.testing.assert_allclose(solution.normal_forces, [half / friction] * 2, rtol=1e-6)
+
+
+def test_tripod_holding_weight_matches_hand_derivation():
+    # By symmetry and convexity each of the three contacts carries m g / 3 along its t1 = z.
+    mu, mass = 0.4, 1.5
+    grasp = tripod(mu)
+    solution = optimize_forces(grasp, weight(mass))
+    assert_valid_solution(grasp, solution, weight(mass))
+    third = mass * GRAVITY / 3.0
+    assert solution.objective == pytest.approx(third * math.sqrt(1.0 + mu ** -2), rel=1e-6)
+    np.testing.assert_allclose(solution.forces, [[third, 0.0, third / mu]] * 3, atol=1e-5)
+
+
+def test_sum_of_squares_for_weight_matches_hand_derivation():
+    mu, mass = 0.5, 1.0
+    solution = optimize_forces(antipodal_pair(mu), weight(mass), 'min_sum_squares')
+    half = mass * GRAVITY / 2.0
+    assert solution.objective == pytest.approx(2.0 * half ** 2 * (1.0 + mu ** -2), rel=1e-6)
+
+
+def test_soft_pair_resists_torque_about_its_axis_by_torsion_only():
+    # Lever arms lie on the x axis, so only torsion gives a torque about x:
+    # tau_x = tau_2 - tau_1 with |tau_i| <= gamma f_z, hence f_z >= tau_x / (2 gamma).
+    gamma, torque = 0.01, 0.03
+    wrench = np.array([0.0, 0.0, 0.0, torque, 0.0, 0.0])
+    grasp = antipodal_pair(0.5, model='soft_finger', torsional_friction=gamma)
+    solution = optimize_forces(grasp, wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    assert solution.objective == pytest.approx(torque / (2.0 * gamma), rel=1e-6)
+    np.testing.assert_allclose(solution.torsion, [-torque / 2.0, torque / 2.0], atol=1e-7)
+    hard = optimize_forces(antipodal_pair(0.5), wrench)
+    assert_zero_solution(hard, antipodal_pair(0.5), wrench, 'infeasible')
+
+
+@pytest.mark.parametrize('objective', ['min_max_force', 'min_sum_squares', 'feasibility'])
+def test_frictionless_pair_cannot_hold_weight(objective):
+    grasp = antipodal_pair(model='frictionless')
+    solution = optimize_forces(grasp, weight(1.0), objective)
+    assert_zero_solution(solution, grasp, weight(1.0), SolveStatus.INFEASIBLE)
+    assert solution.status == 'infeasible'
+    again = ForceOptimizer(grasp, objective).solve(weight(1.0))
+    assert_zero_solution(again, grasp, weight(1.0), 'infeasible')
+
+
+def test_max_normal_force_limits_the_grasp():
+    mu, mass = 0.5, 1.0
+    needed = mass * GRAVITY / (2.0 * mu)
+    grasp = antipodal_pair(mu)
+    low = optimize_forces(grasp, weight(mass), max_normal_force=0.99 * needed)
+    assert_zero_solution(low, grasp, weight(mass), 'infeasible')
+    high = optimize_forces(grasp, weight(mass), 'feasibility', max_normal_force=1.01 * needed)
+    assert_valid_solution(grasp, high, weight(mass), 1.01 * needed)
+
+
+def test_a_bound_changes_the_sum_of_squares_optimum_as_derived():
+    # Unbounded, the tripod squeezes just enough; a bound below that is infeasible, above it
+    # is inactive and leaves the optimum unchanged.
+    grasp = tripod(0.4)
+    free = optimize_forces(grasp, weight(1.0), 'min_sum_squares')
+    top = float(free.normal_forces.max())
+    bounded = optimize_forces(grasp, weight(1.0), 'min_sum_squares', max_normal_force=2 * top)
+    assert bounded.objective == pytest.approx(free.objective, rel=1e-7)
+    assert optimize_forces(grasp, weight(1.0), max_normal_force=0.9 * top).status == 'infeasible'
+
+
+def test_zero_wrench_needs_no_force():
+    for objective in ForceObjective:
+        solution = optimize_forces(tripod(0.5), np.zeros(6), objective)
+        assert_valid_solution(tripod(0.5), solution, np.zeros(6))
+    # Clarabel's absolute gap tolerance of 1e-8 applies to J: N for the largest force, N^2 for
+    # the sum of squares (any squeeze is feasible, so 'feasibility' may return one).
+    assert optimize_forces(tripod(0.5), np.zeros(6)).objective < 1e-7
+    assert optimize_forces(tripod(0.5), np.zeros(6), 'min_sum_squares').objective < 1e-7
+
+
+@pytest.mark.parametrize('friction', [0.25, 0.8])
+def test_planar_pair_holding_weight(friction):
+    # planar_pair squeezes along x at +-1 m; gravity along -y.
+    mass = 2.0
+    grasp = planar_pair(friction)
+    wrench = np.array([0.0, mass * GRAVITY, 0.0])
+    solution = optimize_forces(grasp, wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    half = mass * GRAVITY / 2.0
+    assert solution.objective == pytest.approx(half * math.sqrt(1.0 + friction ** -2), rel=1e-6)
+    np.testing.assert_allclose(solution.world_forces,
+                               [[-half / friction, half, 0.0], [half / friction, half, 0.0]],
+                               atol=1e-5)
+    assert np.all(solution.forces[:, 1] == 0.0)
+
+
+def test_planar_pair_torque_needs_opposite_tangential_forces():
+    # tz = -(f_t1 + f_t2) with lever arms of 1 m and y balance f_t1 = f_t2, so each
+    # f_t = -tz / 2 and f_n >= |tz| / (2 mu).
+    mu, torque = 0.5, 3.0
+    grasp = planar_pair(mu)
+    wrench = np.array([0.0, 0.0, torque])
+    solution = optimize_forces(grasp, wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    assert solution.objective == pytest.approx(torque / 2.0 * math.sqrt(1 + mu ** -2), rel=1e-6)
+    np.testing.assert_allclose(solution.forces[:, 0], [-torque / 2.0] * 2, atol=1e-6)
+
+
+def test_planar_frictionless_pair_only_squeezes():
+    grasp = Grasp([Contact([1.0, 0.0], [-1.0, 0.0], model='frictionless'),
+                   Contact([-1.0, 0.0], [1.0, 0.0], model='frictionless')])
+    assert_zero_solution(optimize_forces(grasp, [0.0, 1.0, 0.0]), grasp, [0.0, 1.0, 0.0],
+                         'infeasible')
+    squeeze = optimize_forces(grasp, np.zeros(3), 'feasibility')
+    assert_valid_solution(grasp, squeeze, np.zeros(3))
+
+
+def test_zero_friction_hard_finger_equals_frictionless():
+    wrench = np.array([0.3, -0.2, 0.1, 0.0, 0.0, 0.0])
+    faces = [([0.05, 0, 0], [-1, 0, 0]), ([-0.05, 0, 0], [1, 0, 0]), ([0, 0.05, 0], [0, -1, 0]),
+             ([0, -0.05, 0], [0, 1, 0]), ([0, 0, 0.05], [0, 0, -1]), ([0, 0, -0.05], [0, 0, 1])]
+    hard = Grasp([Contact(p, n, 0.0, 'hard_finger') for p, n in faces])
+    frictionless = Grasp([Contact(p, n, 0.0, 'frictionless') for p, n in faces])
+    for objective in ('min_max_force', 'min_sum_squares'):
+        a = optimize_forces(hard, wrench, objective)
+        b = optimize_forces(frictionless, wrench, objective)
+        assert_valid_solution(hard, a, wrench)
+        assert a.objective == pytest.approx(b.objective, rel=1e-6)
+        np.testing.assert_allclose(a.forces[:, :2], 0.0, atol=1e-9)
+    # The sum of squares has unique forces (the largest force alone leaves the others free).
+    np.testing.assert_allclose(a.world_forces, b.world_forces, atol=1e-6)
+
+
+def test_zero_torsional_friction_soft_finger_equals_hard_finger():
+    wrench = random_wrenches(box_grasp(), 1, seed=3)[0]
+    soft = optimize_forces(box_grasp(ContactModel.SOFT_FINGER), wrench, 'min_sum_squares')
+    hard = optimize_forces(box_grasp(), wrench, 'min_sum_squares')
+    assert_valid_solution(box_grasp(), hard, wrench)
+    np.testing.assert_allclose(soft.torsion, 0.0, atol=1e-9)
+    assert soft.objective == pytest.approx(hard.objective, rel=1e-6)
+
+
+def test_optimum_is_invariant_under_rigid_motion_of_the_object_frame():
+    rng = np.random.default_rng(11)
+    grasp = mixed_grasp()
+    wrench = random_wrenches(grasp, 1, seed=5, scale=1.0)[0]
+    rotation = random_rotation(rng)
+    moved = grasp.moved(rotation, [0.3, -0.2, 0.5])
+    turned = np.concatenate([rotation @ wrench[:3], rotation @ wrench[3:]])
+    for objective in ('min_max_force', 'min_sum_squares'):
+        before = optimize_forces(grasp, wrench, objective)
+        after = optimize_forces(moved, turned, objective)
+        assert_valid_solution(moved, after, turned)
+        assert after.objective == pytest.approx(before.objective, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Independent oracles
+
+
+@pytest.mark.parametrize('name', sorted(ORACLE_GRASPS))
+def test_sum_of_squares_matches_cvxpy(name):
+    grasp = ORACLE_GRASPS[name]()
+    model = CvxpyModel(grasp, max_normal_force=40.0)
+    optimizer = ForceOptimizer(grasp, 'min_sum_squares', max_normal_force=40.0)
+    for wrench in random_wrenches(grasp, 4, seed=1):
+        status, value = model.solve(wrench, 'min_sum_squares')
+        solution = optimizer.solve(wrench)
+        if status == cp.INFEASIBLE:
+            assert solution.status == 'infeasible'
+            continue
+        assert status == cp.OPTIMAL
+        assert_valid_solution(grasp, solution, wrench, 40.0)
+        assert solution.objective == pytest.approx(value, rel=1e-6, abs=1e-9)
+        # The sum of squares is strictly convex in the forces: the forces are unique too, but
+        # a gap tolerance eps on J fixes them only to about sqrt(eps J).
+        expected = np.array([f.value if f.size == 3 else [f.value[0], 0.0, f.value[1]]
+                             for f in model.forces])
+        np.testing.assert_allclose(solution.forces, expected, atol=1e-3)
+
+
+@pytest.mark.parametrize('name', ['tripod_hard', 'box_soft', 'mixed', 'planar'])
+def test_min_max_force_matches_bisection_on_cvxpy_feasibility(name):
+    grasp = ORACLE_GRASPS[name]()
+    model = CvxpyModel(grasp)
+    wrench = random_wrenches(grasp, 1, seed=7)[0]
+    status, squares = model.solve(wrench, 'min_sum_squares')
+    assert status == cp.OPTIMAL
+    # A feasible point bounds the optimum: its largest force is at most sqrt(sum of squares).
+    expected = bisect_min_max_force(grasp, wrench, upper=math.sqrt(squares) * 1.001)
+    solution = optimize_forces(grasp, wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    assert solution.objective == pytest.approx(expected, rel=1e-6)
+
+
+def test_min_max_force_satisfies_kkt_with_an_independent_dual():
+    # Hard fingers: min s s.t. G f = w, (mu f_z, f_x, f_y) in Q3, (s, f_i) in Q4. Its dual is
+    # max w'y s.t. sum_i v_i0 = 1, G_i'y + (u_i1, u_i2, mu u_i0) + v_i[1:] = 0, u_i in Q3,
+    # v_i in Q4 (written in cvxpy here). Equal optimal values and complementary slackness with
+    # our primal certify that the returned forces are optimal.
+    grasp = box_grasp(friction=0.5)
+    wrench = random_wrenches(grasp, 1, seed=2)[0]
+    solution = optimize_forces(grasp, wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    y = cp.Variable(6)
+    u = [cp.Variable(3) for _ in grasp.contacts]
+    v = [cp.Variable(4) for _ in grasp.contacts]
+    constraints = [cp.sum([vi[0] for vi in v]) == 1]
+    for contact, ui, vi in zip(grasp.contacts, u, v):
+        lever = contact.position - grasp.center_of_mass
+        basis = np.vstack([contact.rotation, skew(lever) @ contact.rotation])   # G_i
+        constraints += [basis.T @ y + cp.hstack([ui[1], ui[2], contact.friction * ui[0]])
+                        + vi[1:] == 0,
+                        cp.SOC(ui[0], ui[1:]), cp.SOC(vi[0], vi[1:])]
+    dual = cp.Problem(cp.Maximize(wrench @ y), constraints)
+    dual.solve(solver=cp.CLARABEL)
+    assert dual.status == cp.OPTIMAL
+    assert solution.objective == pytest.approx(dual.value, rel=1e-6)
+    s = solution.objective
+    for contact, f, ui, vi in zip(grasp.contacts, solution.forces, u, v):
+        friction_slack = np.array([contact.friction * f[2], f[0], f[1]])
+        epigraph_slack = np.concatenate([[s], f])
+        assert abs(ui.value @ friction_slack) <= 1e-6 * s * (1.0 + np.linalg.norm(ui.value))
+        assert abs(vi.value @ epigraph_slack) <= 1e-6 * s
+        # Dual feasibility (self-dual cones), checked on the returned dual point.
+        assert ui.value[0] >= np.linalg.norm(ui.value[1:]) - 1e-7
+        assert vi.value[0] >= np.linalg.norm(vi.value[1:]) - 1e-7
+
+
+def test_feasibility_agrees_with_cvxpy():
+    grasp = mixed_grasp()
+    model = CvxpyModel(grasp, max_normal_force=20.0)
+    optimizer = ForceOptimizer(grasp, 'feasibility', max_normal_force=20.0)
+    outcomes = set()
+    scales = np.geomspace(0.5, 50.0, 12)[:, np.newaxis]
+    for wrench in random_wrenches(grasp, 12, seed=4, scale=1.0) * scales:
+        solution = optimizer.solve(wrench)
+        assert solution.ok == model.feasible(wrench)
+        if solution.ok:
+            assert_valid_solution(grasp, solution, wrench, 20.0)
+            assert solution.objective == 0.0
+        outcomes.add(solution.status)
+    assert outcomes == {SolveStatus.OPTIMAL, SolveStatus.INFEASIBLE}
+
+
+# ---------------------------------------------------------------------------------------------
+# ForceOptimizer
+
+
+@pytest.mark.parametrize('objective', list(ForceObjective))
+@pytest.mark.parametrize('name', ['box_soft', 'mixed', 'planar'])
+def test_optimizer_equals_optimize_forces_and_does_not_drift(name, objective):
+    grasp = ORACLE_GRASPS[name]()
+    optimizer = ForceOptimizer(grasp, objective, max_normal_force=30.0)
+    assert optimizer.grasp is grasp and optimizer.objective is objective
+    assert optimizer.max_normal_force == 30.0
+    wrenches = random_wrenches(grasp, 15, seed=9, scale=8.0)
+    first = [optimizer.solve(w) for w in wrenches]
+    assert {s.status for s in first} >= {SolveStatus.OPTIMAL}
+    for wrench, solution in zip(wrenches, first):
+        expected = optimize_forces(grasp, wrench, objective.value, 30.0)
+        assert solution.status == expected.status
+        np.testing.assert_allclose(solution.forces, expected.forces, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(solution.torsion, expected.torsion, rtol=1e-9, atol=1e-9)
+        assert solution.objective == pytest.approx(expected.objective, rel=1e-9, abs=1e-12)
+        if solution.ok:
+            assert_valid_solution(grasp, solution, wrench, 30.0)
+    again = [optimizer.solve(w) for w in wrenches[::-1]][::-1]
+    for a, b in zip(first, again):
+        assert a.status == b.status
+        np.testing.assert_array_equal(a.forces, b.forces)
+
+
+def test_optimizer_accepts_lists_and_reports_timings():
+    solution = ForceOptimizer(tripod(0.5)).solve([0.0, 0.0, 9.81, 0.0, 0.0, 0.0])
+    assert solution.ok and solution.iterations > 0 and solution.solve_time > 0.0
+    assert isinstance(solution, ForceSolution)
+
+
+# ---------------------------------------------------------------------------------------------
+# Linearized cones
+
+
+@pytest.mark.parametrize('edges', [4, 8, 16])
+@pytest.mark.parametrize('name', ['tripod_hard', 'box_soft', 'mixed'])
+def test_linearized_optimum_is_bracketed_by_exact_cones(name, edges):
+    # The m-edge pyramid lies inside the cone of friction mu and contains the cone of friction
+    # mu cos(pi / m), so exact(mu) <= linearized <= exact(mu cos(pi / m)).
+    grasp = ORACLE_GRASPS[name]()
+    shrunk = CvxpyModel(grasp, friction_scale=math.cos(math.pi / edges))
+    for wrench in random_wrenches(grasp, 3, seed=edges, scale=3.0):
+        exact = optimize_forces(grasp, wrench, 'min_sum_squares')
+        lower_status, upper = shrunk.solve(wrench, 'min_sum_squares')
+        linear = optimize_forces_linearized(grasp, wrench, cone_edges=edges)
+        if lower_status == cp.OPTIMAL:
+            assert linear.ok
+            assert_valid_solution(grasp, linear, wrench)
+            assert exact.objective * (1 - 1e-6) <= linear.objective <= upper * (1 + 1e-6)
+        if not exact.ok:
+            assert linear.status == 'infeasible'
+
+
+def test_linearized_forces_are_edge_combinations():
+    grasp = tripod(0.5)
+    edges = 6
+    linear = optimize_forces_linearized(grasp, weight(1.0), cone_edges=edges)
+    assert_valid_solution(grasp, linear, weight(1.0))
+    # Inside the pyramid: for every edge facet normal, the tangential part projects within the
+    # inradius mu cos(pi / m) f_z.
+    facets = (np.arange(edges) + 0.5) * 2 * np.pi / edges
+    for f in linear.forces:
+        projection = f[0] * np.cos(facets) + f[1] * np.sin(facets)
+        assert np.all(projection <= 0.5 * math.cos(math.pi / edges) * f[2] + 1e-7)
+
+
+def test_linearized_can_be_infeasible_where_the_exact_cone_is_not():
+    # Load along (0, 1, 1)/sqrt 2: in both contact frames that is a diagonal of the 4-edge
+    # pyramid, where the pyramid reaches only mu cos(pi / 4): the exact problem needs
+    # f_z = m g / (2 mu), the linearized one f_z / cos(pi / 4).
+    mu, mass = 0.5, 1.0
+    grasp = antipodal_pair(mu)
+    wrench = np.array([0.0, 1.0, 1.0, 0.0, 0.0, 0.0]) * mass * GRAVITY / math.sqrt(2.0)
+    bound = 1.2 * mass * GRAVITY / (2.0 * mu)
+    exact = optimize_forces(grasp, wrench, 'min_sum_squares', max_normal_force=bound)
+    assert_valid_solution(grasp, exact, wrench, bound)
+    linear = optimize_forces_linearized(grasp, wrench, cone_edges=4, max_normal_force=bound)
+    assert_zero_solution(linear, grasp, wrench, 'infeasible')
+    looser = optimize_forces_linearized(grasp, wrench, cone_edges=4, max_normal_force=1.5 * bound)
+    assert_valid_solution(grasp, looser, wrench, 1.5 * bound)
+
+
+def test_planar_linearization_is_exact():
+    grasp = planar_triangle()
+    for wrench in random_wrenches(grasp, 3, seed=6, scale=2.0):
+        exact = optimize_forces(grasp, wrench, 'min_sum_squares')
+        linear = optimize_forces_linearized(grasp, wrench)
+        assert linear.status == exact.status
+        if exact.ok:
+            assert_valid_solution(grasp, linear, wrench)
+            assert linear.objective == pytest.approx(exact.objective, rel=1e-6)
+
+
+def test_linearized_warm_start_gives_the_same_optimum():
+    grasp = box_grasp(ContactModel.SOFT_FINGER, 0.5, 0.01, count=5)
+    wrenches = random_wrenches(grasp, 2, seed=8, scale=2.0)
+    cold = optimize_forces_linearized(grasp, wrenches[0])
+    nearby = optimize_forces_linearized(grasp, wrenches[0] * 1.01, warm_start=cold)
+    reference = optimize_forces_linearized(grasp, wrenches[0] * 1.01)
+    assert nearby.ok and reference.ok
+    assert nearby.objective == pytest.approx(reference.objective, rel=1e-6)
+    with pytest.raises(InvalidInputError, match='warm_start'):
+        optimize_forces_linearized(grasp, wrenches[1], warm_start=optimize_forces(
+            tripod(0.5), np.zeros(6)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Properties and statuses
+
+
+@st.composite
+def random_grasps(draw):
+    """Three or four 3D contacts on a sphere of radius 5 cm, any model."""
+    count = draw(st.integers(3, 4))
+    seed = draw(st.integers(0, 2 ** 31))
+    rng = np.random.default_rng(seed)
+    contacts = []
+    for _ in range(count):
+        outward = rng.normal(size=3)
+        outward /= np.linalg.norm(outward)
+        model = draw(st.sampled_from(list(ContactModel)))
+        contacts.append(Contact(0.05 * outward, -outward + 0.3 * rng.normal(size=3),
+                                draw(st.floats(0.0, 1.5)), model,
+                                draw(st.floats(0.0, 0.02))))
+    return Grasp(contacts, center_of_mass=rng.normal(size=3) * 0.01)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grasp=random_grasps(), wrench=st.lists(st.floats(-10, 10), min_size=6, max_size=6),
+       objective=st.sampled_from(list(ForceObjective)),
+       bound=st.one_of(st.none(), st.floats(0.5, 50.0)))
+def test_every_solution_is_feasible_or_finite_zeros(grasp, wrench, objective, bound):
+    wrench = np.array(wrench)
+    solution = optimize_forces(grasp, wrench, objective, bound)
+    assert solution.status in (SolveStatus.OPTIMAL, SolveStatus.INFEASIBLE)
+    if solution.ok:
+        assert_valid_solution(grasp, solution, wrench, bound)
+    else:
+        assert_zero_solution(solution, grasp, wrench, 'infeasible')
+
+
+class _FakeResult:
+    """Stand-in for a Clarabel solution: status, x and iterations only."""
+
+    def __init__(self, status, x):
+        self.status = status
+        self.x = list(x)
+        self.iterations = 3
+
+
+def test_solver_statuses_map_to_words_and_nan_never_escapes():
+    import clarabel
+
+    grasp = tripod(0.5)
+    layout = _layout(grasp)
+    statuses = _clarabel_status_map()
+    wrench = weight(1.0)
+    finite = np.ones(layout.num_variables + 1)
+    expected = {
+        clarabel.SolverStatus.Solved: 'optimal',
+        clarabel.SolverStatus.AlmostSolved: 'inaccurate',
+        clarabel.SolverStatus.PrimalInfeasible: 'infeasible',
+        clarabel.SolverStatus.AlmostPrimalInfeasible: 'infeasible',
+        clarabel.SolverStatus.MaxIterations: 'max_iterations',
+        clarabel.SolverStatus.NumericalError: 'numerical_error',
+        clarabel.SolverStatus.InsufficientProgress: 'numerical_error',
+        clarabel.SolverStatus.DualInfeasible: 'failed',
+        clarabel.SolverStatus.MaxTime: 'failed',
+    }
+    for status, word in expected.items():
+        result = _clarabel_solution(layout, ForceObjective.MIN_MAX_FORCE, statuses,
+                                    _FakeResult(status, finite), wrench, 0.0)
+        assert result.status == word
+        if word in ('optimal', 'inaccurate'):
+            assert np.all(result.forces == 1.0)
+        else:
+            assert_zero_solution(result, grasp, wrench, word)
+    broken = _FakeResult(clarabel.SolverStatus.Solved, [np.nan] * len(finite))
+    result = _clarabel_solution(layout, ForceObjective.MIN_MAX_FORCE, statuses, broken, wrench,
+                                0.0)
+    assert_zero_solution(result, grasp, wrench, 'numerical_error')
+
+
+def test_statuses_are_strings():
+    assert [s.value for s in SolveStatus] == ['optimal', 'inaccurate', 'infeasible',
+                                              'max_iterations', 'numerical_error', 'failed']
+    assert SolveStatus('infeasible') is SolveStatus.INFEASIBLE
+    assert isinstance(SolveStatus.OPTIMAL, str)
+
+
+def test_solutions_are_read_only():
+    solution = optimize_forces(tripod(0.5), weight(1.0))
+    with pytest.raises(ValueError):
+        solution.forces[0, 0] = 1.0
+    with pytest.raises(AttributeError):
+        solution.status = SolveStatus.FAILED
+
+
+# ---------------------------------------------------------------------------------------------
+# Invalid input
+
+
+@pytest.mark.parametrize('wrench', [np.zeros(5), np.zeros(3), np.zeros((2, 6)),
+                                    [0, 0, np.nan, 0, 0, 0], [0, 0, np.inf, 0, 0, 0], 'force',
+                                    None])
+def test_bad_wrench_is_rejected(wrench):
+    grasp = tripod(0.5)
+    with pytest.raises(InvalidInputError, match='wrench'):
+        optimize_forces(grasp, wrench)
+    with pytest.raises(InvalidInputError, match='wrench'):
+        ForceOptimizer(grasp).solve(wrench)
+    with pytest.raises(InvalidInputError, match='wrench'):
+        optimize_forces_linearized(grasp, wrench)
+
+
+def test_planar_grasp_needs_a_planar_wrench():
+    with pytest.raises(InvalidInputError, match=r'wrench must have shape \(3,\)'):
+        optimize_forces(planar_pair(0.5), np.zeros(6))
+
+
+@pytest.mark.parametrize('bound', [0, 0.0, -1.0, np.nan, np.inf, True, 'ten'])
+def test_bad_max_normal_force_is_rejected(bound):
+    with pytest.raises(InvalidInputError, match='max_normal_force'):
+        optimize_forces(tripod(0.5), np.zeros(6), max_normal_force=bound)
+    with pytest.raises(InvalidInputError, match='max_normal_force'):
+        ForceOptimizer(tripod(0.5), max_normal_force=bound)
+    with pytest.raises(InvalidInputError, match='max_normal_force'):
+        optimize_forces_linearized(tripod(0.5), np.zeros(6), max_normal_force=bound)
+
+
+@pytest.mark.parametrize('objective', ['max_force', '', None, 3])
+def test_bad_objective_is_rejected(objective):
+    with pytest.raises(InvalidInputError, match='objective'):
+        optimize_forces(tripod(0.5), np.zeros(6), objective)
+    with pytest.raises(InvalidInputError, match='objective'):
+        ForceOptimizer(tripod(0.5), objective)
+
+
+def test_bad_grasp_and_cone_edges_are_rejected():
+    with pytest.raises(InvalidInputError, match='grasp'):
+        optimize_forces([Contact([0, 0, 0], [0, 0, 1])], np.zeros(6))
+    with pytest.raises(InvalidInputError, match='grasp'):
+        ForceOptimizer(None)
+    for edges in (2, 4.5, True):
+        with pytest.raises(InvalidInputError, match='cone_edges'):
+            optimize_forces_linearized(tripod(0.5), np.zeros(6), cone_edges=edges)
+    assert issubclass(InvalidInputError, ValueError)
+
+
+def test_objective_accepts_the_enum_and_its_value():
+    a = optimize_forces(tripod(0.5), weight(1.0), ForceObjective.MIN_SUM_SQUARES)
+    b = optimize_forces(tripod(0.5), weight(1.0), 'min_sum_squares')
+    assert a.objective == b.objective
