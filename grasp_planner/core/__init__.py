@@ -27,6 +27,14 @@ from grasp_planner.core.contact import (
     patch_contact,
 )
 from grasp_planner.core.errors import GraspPlannerError, InvalidInputError, SolverError
+from grasp_planner.core.forces import (
+    ForceObjective,
+    ForceOptimizer,
+    ForceSolution,
+    optimize_forces,
+    optimize_forces_linearized,
+    SolveStatus,
+)
 from grasp_planner.core.mesh import (
     demo_object_path,
     load_demo_object,
@@ -63,6 +71,9 @@ __all__ = [
     'demo_object_path',
     'evaluate_grasp',
     'evaluate_wrenches',
+    'ForceObjective',
+    'ForceOptimizer',
+    'ForceSolution',
     'Grasp',
     'grasp_map',
     'GraspPlannerError',
@@ -76,6 +87,8 @@ __all__ = [
     'MeshWarning',
     'object_model_from_arrays',
     'ObjectModel',
+    'optimize_forces',
+    'optimize_forces_linearized',
     'patch_contact',
     'primitive_wrenches',
     'QualityTolerances',
@@ -86,5 +99,6 @@ __all__ = [
     'sample_surface_contacts',
     'sample_surface_points',
     'SolverError',
+    'SolveStatus',
     'wrench_basis',
 ]
