@@ -156,3 +156,19 @@ def _unit_orthogonal(rng: np.random.Generator, vector: np.ndarray) -> np.ndarray
 def planar_rotation(angle: float) -> np.ndarray:
     """Return the 2x2 rotation matrix by angle [rad]."""
     return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+
+def ring_candidates(count: int = 7, friction: float = 0.5, radius: float = 0.05,
+                    jitter: float = 0.0, seed: int = 0) -> list:
+    """
+    Return candidate contacts on a circle in the xy plane, normals to the centre, tangent z.
+
+    The angles are 2 pi i / count, each moved by up to ``jitter`` rad (seeded).
+    """
+    rng = np.random.default_rng(seed)
+    angles = 2.0 * np.pi * np.arange(count) / count + jitter * rng.uniform(-1, 1, count)
+    contacts = []
+    for angle in angles:
+        outward = np.array([np.cos(angle), np.sin(angle), 0.0])
+        contacts.append(Contact(radius * outward, -outward, friction, tangent=[0.0, 0.0, 1.0]))
+    return contacts

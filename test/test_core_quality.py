@@ -13,6 +13,7 @@ from grasp_factories import (
     planar_triangle,
     random_grasp,
     random_rotation,
+    ring_candidates,
     SEVEN_FRICTIONLESS_WEIGHTS,
     seven_frictionless,
     tripod,
@@ -31,6 +32,9 @@ from grasp_planner.core import (
     gws_epsilon,
     InvalidInputError,
     primitive_wrenches,
+    rank_grasps,
+    rank_grasps_exhaustive,
+    RankedGrasp,
     SolverError,
 )
 from grasp_planner.core import quality as quality_module
@@ -557,3 +561,138 @@ def test_gws_epsilon_is_invariant_under_rigid_motion():
     grasp = tripod(0.6)
     moved = grasp.moved(rotation, [1.0, 2.0, 3.0])
     assert gws_epsilon(moved, 4) == pytest.approx(gws_epsilon(grasp, 4), rel=1e-9)
+
+
+# --- the exhaustive reference grasp search ------------------------------------------------
+
+def brute_force_scores(candidates, fingers, metric, **kwargs):
+    """Every combination's score, evaluated here directly (closure ones only)."""
+    scores = {}
+    for indices in itertools.combinations(range(len(candidates)), fingers):
+        quality = evaluate_grasp(Grasp([candidates[i] for i in indices], **kwargs), 4)
+        if quality.force_closure:
+            scores[indices] = getattr(quality, metric)
+    return scores
+
+
+@pytest.mark.parametrize('metric', ['epsilon', 'volume'])
+def test_ranking_is_every_closure_combination_sorted_best_first(metric):
+    candidates = ring_candidates(7, jitter=0.3, seed=1)
+    ranked = rank_grasps_exhaustive(candidates, fingers=3, cone_edges=4, metric=metric,
+                                    max_grasps=100)
+    expected = brute_force_scores(candidates, 3, metric)
+    assert expected, 'the fixture must contain closure grasps'
+    assert {r.contact_indices for r in ranked} == set(expected)
+    scores = [r.score for r in ranked]
+    assert scores == sorted(scores, reverse=True)
+    for item in ranked:
+        assert item.score == pytest.approx(expected[item.contact_indices], rel=1e-12)
+        assert item.score == getattr(item.quality, metric)
+        assert item.quality.force_closure
+        assert list(item.contact_indices) == sorted(set(item.contact_indices))
+        assert len(item.contact_indices) == 3
+        for index, contact in zip(item.contact_indices, item.grasp.contacts):
+            assert contact is candidates[index]
+
+
+def test_not_all_combinations_are_in_closure_and_those_are_dropped():
+    # Three adjacent candidates on a ring of 9 (40 degrees apart) push the same way.
+    candidates = ring_candidates(9, friction=0.3)
+    ranked = rank_grasps_exhaustive(candidates, fingers=3, cone_edges=4, max_grasps=1000)
+    assert (0, 1, 2) not in {r.contact_indices for r in ranked}
+    assert (0, 3, 6) in {r.contact_indices for r in ranked}
+    assert 0 < len(ranked) < 84
+
+
+def test_max_grasps_cuts_the_sorted_list():
+    candidates = ring_candidates(7, jitter=0.3, seed=2)
+    full = rank_grasps_exhaustive(candidates, cone_edges=4, max_grasps=1000)
+    assert len(full) > 3
+    for cut in (1, 2, 3):
+        head = rank_grasps_exhaustive(candidates, cone_edges=4, max_grasps=cut)
+        assert [r.contact_indices for r in head] == [r.contact_indices for r in full[:cut]]
+
+
+def test_ties_are_broken_by_contact_indices():
+    # Duplicated candidates give exactly equal scores: (0, 1, 2), (0, 1, 5), ..., (3, 4, 5)
+    # are all the same tripod.
+    base = ring_candidates(3)
+    candidates = base + base
+    ranked = rank_grasps_exhaustive(candidates, fingers=3, cone_edges=4, max_grasps=100)
+    best = [r for r in ranked if r.score == ranked[0].score]
+    assert len(best) > 1
+    assert [r.contact_indices for r in best] == sorted(r.contact_indices for r in best)
+    assert ranked[0].contact_indices == (0, 1, 2)
+
+
+def test_centre_of_mass_and_torque_scale_are_passed_to_every_grasp():
+    candidates = ring_candidates(5)
+    center = [0.01, -0.01, 0.0]
+    ranked = rank_grasps(candidates, 3, center_of_mass=center, torque_scale=20.0,
+                         cone_edges=4, max_grasps=3)
+    for item in ranked:
+        np.testing.assert_array_equal(item.grasp.center_of_mass, center)
+        assert item.grasp.torque_scale == 20.0
+        expected = evaluate_grasp(Grasp(item.grasp.contacts, center, 20.0), 4)
+        assert item.score == expected.epsilon
+
+
+def test_rank_grasps_equals_the_exhaustive_reference():
+    candidates = ring_candidates(6, jitter=0.2, seed=3)
+    fast = rank_grasps(candidates, cone_edges=4, max_grasps=5)
+    slow = rank_grasps_exhaustive(candidates, cone_edges=4, max_grasps=5)
+    assert [r.contact_indices for r in fast] == [r.contact_indices for r in slow]
+    assert [r.score for r in fast] == [r.score for r in slow]
+
+
+def test_planar_and_soft_finger_searches():
+    planar = list(planar_triangle(0.3).contacts)
+    ranked = rank_grasps(planar, fingers=2)
+    assert ranked == []  # no pair of these three is antipodal enough
+    assert [r.contact_indices for r in rank_grasps(planar, fingers=3)] == [(0, 1, 2)]
+    soft = list(antipodal_pair(model='soft_finger', torsional_friction=0.01).contacts)
+    assert [r.contact_indices for r in rank_grasps(soft, fingers=2, cone_edges=4)] == [(0, 1)]
+    hard = list(antipodal_pair().contacts)
+    assert rank_grasps(hard, fingers=2) == []
+
+
+def test_fewer_candidates_than_fingers_or_none_give_an_empty_list():
+    assert rank_grasps(list(tripod().contacts), fingers=4) == []
+    assert rank_grasps([], fingers=3) == []
+    assert rank_grasps([], fingers=3, center_of_mass=[0.0, 0.0, 0.0]) == []
+
+
+def test_ranked_grasp_is_frozen():
+    item = rank_grasps(list(tripod().contacts), cone_edges=4)[0]
+    assert isinstance(item, RankedGrasp)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        item.score = 0.0
+
+
+@pytest.mark.parametrize('kwargs, field', [
+    ({'fingers': 0}, 'fingers'),
+    ({'fingers': 2.5}, 'fingers'),
+    ({'fingers': True}, 'fingers'),
+    ({'max_grasps': 0}, 'max_grasps'),
+    ({'max_grasps': '3'}, 'max_grasps'),
+    ({'metric': 'ferrari_canny'}, 'metric'),
+    ({'cone_edges': 2}, 'cone_edges'),
+    ({'torque_scale': 0.0}, 'torque_scale'),
+    ({'torque_scale': float('inf')}, 'torque_scale'),
+    ({'center_of_mass': [0.0, 0.0]}, 'center_of_mass'),
+    ({'center_of_mass': [np.nan, 0.0, 0.0]}, 'center_of_mass'),
+])
+def test_search_invalid_arguments_name_the_field(kwargs, field):
+    with pytest.raises(InvalidInputError, match=field):
+        rank_grasps_exhaustive(list(tripod().contacts), **kwargs)
+    with pytest.raises(InvalidInputError, match=field):
+        rank_grasps(list(tripod().contacts), **kwargs)
+
+
+def test_search_invalid_candidates_name_the_field():
+    with pytest.raises(InvalidInputError, match='candidates'):
+        rank_grasps(5)
+    with pytest.raises(InvalidInputError, match=r'candidates\[1\]'):
+        rank_grasps([tripod().contacts[0], 'not a contact'])
+    with pytest.raises(InvalidInputError, match='candidates'):
+        rank_grasps([tripod().contacts[0], planar_triangle().contacts[0]])
