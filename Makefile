@@ -1,6 +1,6 @@
 # Two-command setup: `make test` (or `make demo`) on a fresh clone creates .venv from the pinned
 # requirements/lock.txt, installs the package into it (editable) and runs.
-# Everything is overridable: `make test PYTHON=python3.12 PYTEST_ARGS='-k colcon -v'`.
+# Everything is overridable: `make test PYTHON=python3.12 TEST_PATHS=test/test_packaging.py`.
 
 PYTHON ?= python3
 VENV ?= .venv
@@ -9,6 +9,7 @@ STAMP := $(VENV)/.installed
 LOCK := requirements/lock.txt
 LOCK_VENV ?= $(or $(TMPDIR),/tmp)/grasp_planner-lock-venv
 PIP_FLAGS ?= --disable-pip-version-check --no-input
+TEST_PATHS ?= test
 PYTEST_ARGS ?=
 PYTEST_FLAGS ?= -q -p no:cacheprovider -ra
 DEMO_ARGS ?=
@@ -58,7 +59,7 @@ demo: $(STAMP)
 	$(VENV)/bin/grasp_planner_demo $(DEMO_ARGS)
 
 test: $(STAMP)
-	$(TEST_ENV) $(VENV_PYTHON) -m pytest test $(PYTEST_FLAGS) $(PYTEST_ARGS)
+	$(TEST_ENV) $(VENV_PYTHON) -m pytest $(TEST_PATHS) $(PYTEST_FLAGS) $(PYTEST_ARGS)
 
 bench: $(STAMP)
 	$(VENV_PYTHON) bench/run.py $(BENCH_ARGS)
