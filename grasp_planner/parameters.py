@@ -1,0 +1,410 @@
+"""
+The parameters of the grasp_planner node: one table, pure validators, a frozen snapshot.
+
+In the manner of generate_parameter_library, every parameter is declared once, as a field of
+:class:`GraspPlannerParameters` with its type (the annotation), default, description,
+read-only flag, range or choices and validators (the field's metadata). Everything else is
+generated from that table: the ROS parameter descriptors (so ``ros2 param describe`` documents
+the node), the Markdown table of docs/node.md and the default YAML file
+(``python -m grasp_planner.parameters --markdown`` or ``--yaml``).
+
+Validators are pure functions of a whole candidate snapshot returning an error string, or ''
+when the value is acceptable; cross-field rules are validators too. The node validates every
+set with :func:`validate` and reads the frozen snapshot (``params.friction_coefficient``),
+never dict keys.
+
+This module imports no ROS package at module level (``rcl_interfaces`` only inside
+:func:`descriptors`), so the ROS-free planner and its tests can use the snapshot.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field, fields, replace
+import math
+import sys
+import textwrap
+import typing
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence, Union
+
+ParameterValue = Union[bool, int, float, str]
+Validator = Callable[['GraspPlannerParameters'], str]
+
+CONTACT_MODELS = ('frictionless', 'hard_finger', 'soft_finger')
+QUALITY_METRICS = ('epsilon', 'volume')
+FORCE_OBJECTIVES = ('min_max_force', 'min_sum_squares', 'feasibility')
+
+
+class InvalidParameterError(ValueError):
+    """A parameter value or combination is refused; the message starts with the name."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """
+    One row of the parameter table.
+
+    name : the ROS parameter name (also the snapshot attribute)
+    value_type : bool, int, float or str
+    default : the default value, of ``type``
+    description : one sentence with the unit in brackets where there is one
+    read_only : True when the value is fixed once the node is constructed
+    bounds : inclusive (low, high) for int and float parameters, else None
+    choices : the accepted values of a str parameter, empty when free
+    validators : pure rules over the whole snapshot, each returning an error string or ''
+    """
+
+    name: str
+    value_type: type
+    default: ParameterValue
+    description: str
+    read_only: bool = False
+    bounds: Optional[tuple[float, float]] = None
+    choices: tuple[str, ...] = ()
+    validators: tuple[Validator, ...] = ()
+
+    def check(self, value: Any) -> str:
+        """Return an error for a value of the wrong type, out of range or not a choice."""
+        if self.value_type is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f'{self.name}: expected a double, got {value!r}'
+            if not math.isfinite(value):
+                return f'{self.name}: must be finite, got {value!r}'
+        elif (isinstance(value, bool) != (self.value_type is bool)
+              or not isinstance(value, self.value_type)):
+            return f'{self.name}: expected {self.value_type.__name__}, got {value!r}'
+        if self.bounds is not None and not self.bounds[0] <= value <= self.bounds[1]:
+            return (f'{self.name}: must be in [{_number(self.bounds[0])}, '
+                    f'{_number(self.bounds[1])}], got {value!r}')
+        if self.choices and value not in self.choices:
+            return f'{self.name}: must be one of {", ".join(self.choices)}, got {value!r}'
+        return ''
+
+
+def _number(value: float) -> str:
+    if not isinstance(value, float):
+        return str(value)
+    mantissa, _, exponent = f'{value:g}'.partition('e')
+    return f'{mantissa}e{int(exponent)}' if exponent else mantissa
+
+
+def parameter(default: ParameterValue, description: str, *, read_only: bool = False,
+              bounds: Optional[tuple[float, float]] = None,
+              choices: Sequence[str] = (), validators: Sequence[Validator] = ()) -> Any:
+    """Declare one row of the parameter table as a dataclass field with its metadata."""
+    return field(default=default, metadata={'parameter': {
+        'description': description, 'read_only': read_only, 'bounds': bounds,
+        'choices': tuple(choices), 'validators': tuple(validators)}})
+
+
+# Validators: pure functions of a candidate snapshot, '' when it is acceptable.
+
+def _frame_name(name: str) -> Validator:
+    def check(params: GraspPlannerParameters) -> str:
+        value = getattr(params, name)
+        if not value:
+            return f'{name}: must not be empty'
+        if value.startswith('/') or any(c.isspace() for c in value):
+            return f'{name}: {value!r} is not a valid frame id (no leading / and no spaces)'
+        return ''
+    return check
+
+
+def frames_differ(params: GraspPlannerParameters) -> str:
+    """Require object_frame to differ from world_frame (the object pose relates the two)."""
+    if params.world_frame == params.object_frame:
+        return (f'object_frame: must differ from world_frame, both are '
+                f'{params.world_frame!r}')
+    return ''
+
+
+def soft_finger_needs_torsion(params: GraspPlannerParameters) -> str:
+    """Require torsional_friction > 0 for soft_finger (with 0 it is a hard finger)."""
+    if params.contact_model == 'soft_finger' and params.torsional_friction <= 0.0:
+        return ('contact_model: soft_finger needs torsional_friction > 0 (with 0 it is a '
+                'hard finger); set both together')
+    return ''
+
+
+def fingers_within_max_candidates(params: GraspPlannerParameters) -> str:
+    """Require fingers <= max_candidates (a grasp picks distinct candidates)."""
+    if params.fingers > params.max_candidates:
+        return (f'fingers: {params.fingers} fingers cannot be chosen among at most '
+                f'max_candidates = {params.max_candidates} candidates')
+    return ''
+
+
+def sync_slop_within_max_input_age(params: GraspPlannerParameters) -> str:
+    """Require sync_slop <= max_input_age unless max_input_age is 0."""
+    if params.max_input_age > 0.0 and params.sync_slop > params.max_input_age:
+        return (f'sync_slop: {params.sync_slop:g} s exceeds max_input_age '
+                f'{params.max_input_age:g} s')
+    return ''
+
+
+@dataclass(frozen=True)
+class GraspPlannerParameters:
+    """
+    The parameter table of the grasp_planner node, and its frozen typed snapshot.
+
+    Each field is a parameter; its metadata holds the description, read-only flag, range or
+    choices and validators (see :func:`parameter`). Build snapshots with :func:`from_values`
+    or :func:`updated`, which validate; the default constructor gives the defaults.
+    """
+
+    world_frame: str = parameter(
+        'world', 'Fixed frame of object poses and of every output; world-frame candidates '
+        'and external wrenches are accepted in it.', read_only=True,
+        validators=[_frame_name('world_frame')])
+    object_frame: str = parameter(
+        'object', 'Body frame of the object (the pose on ~/object_pose places it in '
+        'world_frame); candidates and external wrenches are also accepted in it.',
+        read_only=True, validators=[_frame_name('object_frame'), frames_differ])
+    fingers: int = parameter(
+        3, 'Contacts per grasp: the grasps are the force-closure combinations of this many '
+        'distinct candidates.', bounds=(1, 8), validators=[fingers_within_max_candidates])
+    contact_model: str = parameter(
+        'hard_finger', 'Contact model of every candidate: frictionless point, point contact '
+        'with friction (hard finger) or soft finger (adds torsion about the normal).',
+        choices=CONTACT_MODELS, validators=[soft_finger_needs_torsion])
+    friction_coefficient: float = parameter(
+        0.5, 'Coulomb friction coefficient mu of every contact (unused by frictionless).',
+        bounds=(0.0, 10.0))
+    torsional_friction: float = parameter(
+        0.0, 'Soft-finger torsion coefficient gamma [m], |tau_n| <= gamma f_n (soft_finger '
+        'only, where it must be > 0).', bounds=(0.0, 1.0))
+    cone_edges: int = parameter(
+        8, 'Edges of the pyramidal friction cone in the quality metrics (force optimization '
+        'uses the exact cones).', bounds=(3, 64))
+    torque_scale: float = parameter(
+        0.0, 'lambda [1/m] multiplying torques in the quality metrics; 0 = 1 / (largest '
+        'distance of a candidate to the centre of mass).', bounds=(0.0, 1.0e6))
+    quality_metric: str = parameter(
+        'epsilon', 'Ranking metric: epsilon (largest ball in the wrench hull) or volume (of '
+        'the hull).', choices=QUALITY_METRICS)
+    force_objective: str = parameter(
+        'min_max_force', 'Objective of the contact force optimization: the largest contact '
+        'force, the sum of squared forces, or feasibility only.', choices=FORCE_OBJECTIVES)
+    max_normal_force: float = parameter(
+        0.0, 'Upper bound on every contact normal force [N]; 0 = unbounded.',
+        bounds=(0.0, 1.0e6))
+    object_mass: float = parameter(
+        0.5, 'Object mass [kg]; its weight (g = 9.80665 m/s^2 along -z of world_frame) is '
+        'the external wrench until one arrives on ~/external_wrench.', bounds=(0.0, 1.0e4))
+    max_candidates: int = parameter(
+        64, 'Largest accepted number of candidates in one message; a larger message is '
+        'rejected (counted as too_many_points).', bounds=(1, 1024))
+    max_grasps: int = parameter(
+        10, 'Largest number of ranked grasps published.', bounds=(1, 1000))
+    sync_slop: float = parameter(
+        0.1, 'Largest stamp difference [s] between world-frame candidates and the object '
+        'pose used to bring them to the object frame.', bounds=(0.0, 10.0),
+        validators=[sync_slop_within_max_input_age])
+    max_input_age: float = parameter(
+        1.0, 'Largest age [s] of the object pose, world-frame candidates and external wrench '
+        'when planning; 0 = no check (also skipped while the clock is zero).',
+        bounds=(0.0, 3600.0))
+    planning_timeout: float = parameter(
+        1.0, 'Largest planning time [s]; a slower plan is discarded, counted, and the plan '
+        'service reports the timeout.', bounds=(0.001, 3600.0))
+    object_mesh: str = parameter(
+        '', 'Path of the object mesh (centre of mass, size); accepted and stored, not yet '
+        'loaded.')
+
+
+def _specs() -> tuple[ParameterSpec, ...]:
+    hints = typing.get_type_hints(GraspPlannerParameters)
+    specs = []
+    for item in fields(GraspPlannerParameters):
+        meta = item.metadata['parameter']
+        kind = hints[item.name]
+        spec = ParameterSpec(item.name, kind, item.default, meta['description'],
+                             meta['read_only'], meta['bounds'], meta['choices'],
+                             meta['validators'])
+        error = spec.check(spec.default)
+        if error:
+            raise TypeError(f'bad default in the parameter table: {error}')
+        specs.append(spec)
+    return tuple(specs)
+
+
+#: The parameter table, in declaration order.
+PARAMETERS: tuple[ParameterSpec, ...] = _specs()
+#: The table by name.
+SPECS: Mapping[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
+#: Parameter names in declaration order.
+PARAMETER_NAMES: tuple[str, ...] = tuple(SPECS)
+
+
+def validate(params: GraspPlannerParameters) -> str:
+    """Return the first error of a snapshot (types, ranges, choices, then rules), or ''."""
+    for spec in PARAMETERS:
+        error = spec.check(getattr(params, spec.name))
+        if error:
+            return error
+    for spec in PARAMETERS:
+        for validator in spec.validators:
+            error = validator(params)
+            if error:
+                return error
+    return ''
+
+
+def _coerce(values: Mapping[str, Any]) -> dict[str, Any]:
+    unknown = sorted(set(values) - set(SPECS))
+    if unknown:
+        raise InvalidParameterError(f'{unknown[0]}: not a grasp_planner parameter')
+    result = {}
+    for name, value in values.items():
+        error = SPECS[name].check(value)
+        if error:
+            raise InvalidParameterError(error)
+        # An int is an acceptable double; store it as one so the snapshot is typed.
+        result[name] = float(value) if SPECS[name].value_type is float else value
+    return result
+
+
+def updated(params: GraspPlannerParameters,
+            changes: Mapping[str, Any]) -> GraspPlannerParameters:
+    """
+    Return a validated snapshot with some values changed.
+
+    Raises
+    ------
+    InvalidParameterError
+        naming the parameter, for an unknown name, a wrong type, a value out of range or not a
+        choice, or a broken cross-field rule.
+
+    """
+    candidate = replace(params, **_coerce(changes))
+    error = validate(candidate)
+    if error:
+        raise InvalidParameterError(error)
+    return candidate
+
+
+def from_values(values: Mapping[str, Any]) -> GraspPlannerParameters:
+    """
+    Return a validated snapshot of the defaults overridden by ``values``.
+
+    Raises
+    ------
+    InvalidParameterError
+        as :func:`updated`.
+
+    """
+    return updated(GraspPlannerParameters(), values)
+
+
+def read_only_changes(changes: Iterable[str]) -> list[str]:
+    """Return the read-only names among ``changes``, in table order."""
+    names = set(changes)
+    return [spec.name for spec in PARAMETERS if spec.read_only and spec.name in names]
+
+
+def constraints_text(spec: ParameterSpec) -> str:
+    """Human-readable range or choices of a parameter ('' when free)."""
+    if spec.choices:
+        return 'one of: ' + ', '.join(spec.choices)
+    if spec.bounds is not None:
+        return f'[{_number(spec.bounds[0])}, {_number(spec.bounds[1])}]'
+    return ''
+
+
+def descriptors() -> dict[str, Any]:
+    """
+    Return a rcl_interfaces ParameterDescriptor per parameter, from the table.
+
+    Ranges become IntegerRange/FloatingPointRange (rclpy enforces them), choices and the
+    cross-field rules go to ``additional_constraints``, read-only flags are kept.
+    """
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    result = {}
+    for spec in PARAMETERS:
+        rules = [v.__doc__.strip() for v in spec.validators if v.__doc__]
+        constraints = '; '.join(filter(None, [constraints_text(spec)] + rules))
+        descriptor = ParameterDescriptor(name=spec.name, description=spec.description,
+                                         read_only=spec.read_only,
+                                         additional_constraints=constraints)
+        if spec.bounds is not None and spec.value_type is int:
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(spec.bounds[0]), to_value=int(spec.bounds[1]), step=1)]
+        elif spec.bounds is not None:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.bounds[0]), to_value=float(spec.bounds[1]), step=0.0)]
+        result[spec.name] = descriptor
+    return result
+
+
+_TYPE_NAMES = {bool: 'bool', int: 'int', float: 'double', str: 'string'}
+
+
+def _yaml_value(value: ParameterValue) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return f"'{value}'"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def markdown_table() -> str:
+    """Return the Markdown table of the parameters (docs/node.md holds it verbatim)."""
+    lines = ['| name | type | default | range / choices | read-only | description |',
+             '|---|---|---|---|---|---|']
+    for spec in PARAMETERS:
+        default = _yaml_value(spec.default)
+        lines.append(f'| `{spec.name}` | {_TYPE_NAMES[spec.value_type]} | `{default}` | '
+                     f'{constraints_text(spec)} | {"yes" if spec.read_only else "no"} | '
+                     f'{spec.description.replace("|", chr(92) + "|")} |')
+    return '\n'.join(lines) + '\n'
+
+
+def default_yaml(node_name: str = 'grasp_planner',
+                 overrides: Optional[Mapping[str, ParameterValue]] = None) -> str:
+    """
+    Return a params file for ``--ros-args --params-file`` with every parameter commented.
+
+    Parameters
+    ----------
+    node_name : str
+        The node section name.
+    overrides : mapping of str to value, optional
+        Values replacing the defaults (a preset); validated.
+
+    Raises
+    ------
+    InvalidParameterError
+        for an invalid override.
+
+    """
+    params = from_values(overrides or {})
+    lines = ['# Every parameter of the grasp_planner node with its default (docs/node.md).',
+             '# Generated by `python -m grasp_planner.parameters --yaml`; a test keeps it so.',
+             f'{node_name}:', '  ros__parameters:']
+    for spec in PARAMETERS:
+        extra = constraints_text(spec)
+        comment = spec.description + (f' ({extra})' if extra else '')
+        if spec.read_only:
+            comment += ' Read-only.'
+        lines.extend(textwrap.wrap(comment, width=95, initial_indent='    # ',
+                                   subsequent_indent='    # '))
+        lines.append(f'    {spec.name}: {_yaml_value(getattr(params, spec.name))}')
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Print the parameter table as Markdown or as a default YAML params file."""
+    parser = argparse.ArgumentParser(prog='python -m grasp_planner.parameters',
+                                     description=main.__doc__)
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument('--markdown', action='store_true', help='the docs/node.md table')
+    group.add_argument('--yaml', action='store_true', help='config/grasp_planner.yaml')
+    args = parser.parse_args(argv)
+    sys.stdout.write(markdown_table() if args.markdown else default_yaml())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

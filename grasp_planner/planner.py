@@ -1,0 +1,648 @@
+"""
+The ROS-free planning state and logic of the grasp_planner node.
+
+:class:`GraspPlanner` holds the latest inputs (object pose, candidates in the object frame,
+external wrench) and the parameter snapshot, and turns them into a :class:`PlanResult`: the
+force-closure grasps ranked by the core, each with its grasp frame and its contact force
+solution. It keeps a :class:`~grasp_planner.core.ForceOptimizer` per ranked grasp, so a new
+external wrench is answered by :meth:`GraspPlanner.reoptimize` without re-ranking, and it
+caches the ranking, which depends on the candidates and the ranking parameters only (not on
+the object pose: candidates live in the object frame).
+
+:class:`PlanningWorker` runs planning jobs on one background thread from a one-slot mailbox,
+so the ROS executor never waits for a plan and newer requests supersede queued ones.
+
+Neither imports rclpy or message packages; times are integer nanoseconds of the node's clock.
+Conventions (units, frames, wrench order) are those of :mod:`grasp_planner.core`.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future
+from dataclasses import dataclass, field, replace
+import enum
+import logging
+import threading
+import time
+from typing import Callable, Generic, Optional, Sequence, TypeVar
+
+from grasp_planner.core import (
+    Contact,
+    ForceOptimizer,
+    ForceSolution,
+    Grasp,
+    GraspPlannerError,
+    rank_grasps,
+    RankedGrasp,
+)
+from grasp_planner.core._typing import ArrayLike, FloatArray
+from grasp_planner.core.frames import grasp_frame
+from grasp_planner.parameters import GraspPlannerParameters
+import numpy as np
+
+#: Standard gravity [m/s^2], along -z of world_frame.
+STANDARD_GRAVITY = 9.80665
+#: Columns of ``~/grasp_scores`` after the five of DESIGN.md section 4.
+EXTRA_SCORE_COLUMNS = ('force_feasible',)
+#: Parameters the ranking depends on; a change of any other one keeps the cached ranking.
+RANKING_PARAMETERS = ('fingers', 'contact_model', 'friction_coefficient', 'torsional_friction',
+                      'cone_edges', 'torque_scale', 'quality_metric', 'max_grasps')
+#: Parameters the force optimizers depend on (besides the grasps).
+FORCE_PARAMETERS = ('force_objective', 'max_normal_force')
+
+_NS = 1_000_000_000
+_LOG = logging.getLogger(__name__)
+
+
+class PlanStatus(str, enum.Enum):
+    """Outcome of a planning cycle; only PLANNED results are published."""
+
+    #: The inputs were usable; the grasps (possibly none) are the answer.
+    PLANNED = 'planned'
+    #: No object pose received yet.
+    NO_OBJECT_POSE = 'no_object_pose'
+    #: No candidates received yet.
+    NO_CANDIDATES = 'no_candidates'
+    #: An input is older than max_input_age.
+    STALE_INPUT = 'stale_input'
+    #: Planning took longer than planning_timeout; the result was discarded.
+    TIMEOUT = 'timeout'
+    #: The core raised (a solver or qhull failure); the message says what.
+    FAILED = 'failed'
+
+
+class PlanKind(str, enum.Enum):
+    """What a published result renews."""
+
+    #: Every output: ranked grasps, contacts, scores, contact wrenches, markers.
+    PLAN = 'plan'
+    #: Only the best grasp's contact wrenches (a new external wrench, same grasps and pose).
+    REOPTIMIZE = 'reoptimize'
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectPose:
+    """
+    Pose of the object frame in world_frame: ``x_world = rotation @ x_object + translation``.
+
+    rotation : (3, 3) float
+    translation : (3,) float [m]
+    stamp_ns : header stamp [ns]
+    """
+
+    rotation: FloatArray
+    translation: FloatArray
+    stamp_ns: int
+
+
+@dataclass(frozen=True, eq=False)
+class CandidateSet:
+    """
+    Candidate contacts in the object frame.
+
+    contacts : the candidates (their contact parameters are replaced by the node's parameters
+        when planning)
+    stamp_ns : header stamp [ns]
+    in_world_frame : True when they arrived in world_frame (then they are subject to the input
+        age check; object-frame candidates describe the object and never age)
+    """
+
+    contacts: tuple[Contact, ...]
+    stamp_ns: int
+    in_world_frame: bool
+
+
+@dataclass(frozen=True, eq=False)
+class ExternalWrench:
+    """
+    An external wrench on the object about its centre of mass.
+
+    wrench : (6,) float [N, N m], in world_frame when ``in_world_frame`` else the object frame
+    stamp_ns : header stamp [ns]
+    """
+
+    wrench: FloatArray
+    stamp_ns: int
+    in_world_frame: bool
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedGrasp:
+    """
+    One ranked grasp with its frame and contact forces.
+
+    ranked : the core's RankedGrasp (contact_indices, grasp in the object frame, quality, score)
+    frame_rotation : (3, 3) float, grasp frame axes in the object frame (core.frames)
+    frame_origin : (3,) float [m], grasp frame origin in the object frame
+    force : ForceSolution of this grasp against the plan's wrench
+    """
+
+    ranked: RankedGrasp
+    frame_rotation: FloatArray
+    frame_origin: FloatArray
+    force: ForceSolution
+
+    @property
+    def grasp(self) -> Grasp:
+        """The Grasp (object frame)."""
+        return self.ranked.grasp
+
+    @property
+    def force_feasible(self) -> bool:
+        """True when the force optimization of this grasp is optimal."""
+        return self.force.ok
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """
+    The outcome of one planning cycle, everything the node publishes.
+
+    status : :class:`PlanStatus`; the node publishes PLANNED results only
+    kind : :class:`PlanKind`, what the result renews
+    message : a sentence for logs and the plan service
+    stamp_ns : header stamp of every output [ns]: the newest stamp of the inputs used, or the
+        planning time when they are all zero
+    grasps : the force-closure grasps, best first (empty when none, or not PLANNED)
+    object_pose : the pose used (None before one arrived)
+    applied_wrench : (6,) float [N, N m], the wrench the contacts apply to the object about its
+        centre of mass, object frame (minus the external wrench)
+    torque_scale : lambda [1/m] used by the quality metrics
+    planning_time : wall time of the cycle [s]
+    reason : a snake_case counter key for a result that is not PLANNED, '' otherwise
+    """
+
+    status: PlanStatus
+    kind: PlanKind = PlanKind.PLAN
+    message: str = ''
+    stamp_ns: int = 0
+    grasps: tuple[PlannedGrasp, ...] = ()
+    object_pose: Optional[ObjectPose] = None
+    applied_wrench: FloatArray = field(default_factory=lambda: np.zeros(6))
+    torque_scale: float = 0.0
+    planning_time: float = 0.0
+    reason: str = ''
+
+    @property
+    def best(self) -> Optional[PlannedGrasp]:
+        """The best grasp, None when there is none."""
+        return self.grasps[0] if self.grasps else None
+
+    @property
+    def has_contact_wrenches(self) -> bool:
+        """True when there is a best grasp whose force optimization is optimal."""
+        return self.best is not None and self.best.force_feasible
+
+    def score_extra_columns(self) -> dict[str, FloatArray]:
+        """Columns of ``~/grasp_scores`` after the standard five, name -> (rows,) float."""
+        return {'force_feasible': np.array([1.0 if g.force_feasible else 0.0
+                                            for g in self.grasps])}
+
+    def max_contact_forces(self) -> FloatArray:
+        """(rows,) float [N], the largest contact force of each grasp (0 when infeasible)."""
+        return np.array([g.force.max_contact_force if g.force_feasible else 0.0
+                         for g in self.grasps])
+
+
+def external_wrench_in_object_frame(params: GraspPlannerParameters, pose: ObjectPose,
+                                    external: Optional[ExternalWrench]) -> FloatArray:
+    """
+    Return the external wrench on the object about its centre of mass, object frame.
+
+    Without an external wrench it is the weight ``object_mass * g`` along -z of world_frame
+    (no torque about the centre of mass). A world-frame wrench is rotated into the object
+    frame with the current pose (force and torque are free vectors about the centre of mass).
+
+    Returns
+    -------
+    (6,) float [N, N m]
+
+    """
+    if external is None:
+        weight = np.array([0.0, 0.0, -params.object_mass * STANDARD_GRAVITY])
+        return np.concatenate([pose.rotation.T @ weight, np.zeros(3)])
+    if external.in_world_frame:
+        return np.concatenate([pose.rotation.T @ external.wrench[:3],
+                               pose.rotation.T @ external.wrench[3:]])
+    return np.array(external.wrench, dtype=np.float64)
+
+
+def automatic_torque_scale(contacts: Sequence[Contact], center_of_mass: FloatArray) -> float:
+    """
+    Return 1 / (largest distance of a contact to the centre of mass) [1/m], 1.0 if zero.
+
+    The candidates stand in for the object's size until meshes give one (the torque scale
+    parameter's value 0).
+    """
+    if not contacts:
+        return 1.0
+    positions = np.array([c.position for c in contacts])
+    radius = float(np.max(np.linalg.norm(positions - center_of_mass, axis=1)))
+    return 1.0 / radius if radius > 1e-9 else 1.0
+
+
+def contacts_with_parameters(contacts: Sequence[Contact],
+                             params: GraspPlannerParameters) -> tuple[Contact, ...]:
+    """Return the candidates with the contact model and coefficients of the parameters."""
+    return tuple(Contact(c.position, c.normal, params.friction_coefficient,
+                         params.contact_model, params.torsional_friction, c.tangent)
+                 for c in contacts)
+
+
+def _subset(params: GraspPlannerParameters, names: Sequence[str]) -> tuple[object, ...]:
+    return tuple(getattr(params, name) for name in names)
+
+
+@dataclass(frozen=True, eq=False)
+class _Ranking:
+    """Cached ranking and force optimizers for one candidate set and parameter subset."""
+
+    candidates: CandidateSet
+    ranking_key: tuple[object, ...]
+    force_key: tuple[object, ...]
+    grasps: tuple[RankedGrasp, ...]
+    frames: tuple[tuple[FloatArray, FloatArray], ...]
+    optimizers: tuple[ForceOptimizer, ...]
+    torque_scale: float
+
+
+class GraspPlanner:
+    """
+    Latest inputs and parameters, and the planning logic of the node (no ROS).
+
+    Parameters
+    ----------
+    params : the parameter snapshot
+    center_of_mass : (3,) float [m] in the object frame; the object-frame origin by default
+        (a mesh gives another one in a later version)
+
+    Setters and :meth:`plan` may be called from different threads: inputs are guarded by a
+    lock and planning is serialized (the force optimizers belong to the planning thread).
+
+    """
+
+    def __init__(self, params: GraspPlannerParameters,
+                 center_of_mass: Optional[ArrayLike] = None) -> None:
+        self._lock = threading.Lock()
+        self._plan_lock = threading.RLock()
+        self._params = params
+        self._center_of_mass = (np.zeros(3) if center_of_mass is None
+                                else np.asarray(center_of_mass, dtype=np.float64))
+        self._pose: Optional[ObjectPose] = None
+        self._candidates: Optional[CandidateSet] = None
+        self._external: Optional[ExternalWrench] = None
+        self._ranking: Optional[_Ranking] = None
+        self._last: Optional[PlanResult] = None
+        self._last_inputs: tuple[object, ...] = ()
+
+    @property
+    def params(self) -> GraspPlannerParameters:
+        """The current parameter snapshot."""
+        return self._params
+
+    @property
+    def center_of_mass(self) -> FloatArray:
+        """(3,) float [m], centre of mass in the object frame."""
+        return self._center_of_mass
+
+    def set_parameters(self, params: GraspPlannerParameters) -> None:
+        """Replace the parameter snapshot (already validated); the next plan uses it."""
+        with self._lock:
+            self._params = params
+
+    def set_object_pose(self, rotation: ArrayLike, translation: ArrayLike,
+                        stamp_ns: int) -> None:
+        """Store the latest object pose in world_frame."""
+        pose = ObjectPose(np.array(rotation, dtype=np.float64),
+                          np.array(translation, dtype=np.float64), int(stamp_ns))
+        with self._lock:
+            self._pose = pose
+
+    def set_candidates(self, contacts: Sequence[Contact], stamp_ns: int,
+                       in_world_frame: bool) -> None:
+        """Store the latest candidates (object frame), replacing the previous set."""
+        candidates = CandidateSet(tuple(contacts), int(stamp_ns), bool(in_world_frame))
+        with self._lock:
+            self._candidates = candidates
+
+    def set_external_wrench(self, wrench: ArrayLike, stamp_ns: int,
+                            in_world_frame: bool) -> None:
+        """Store the latest external wrench; from now on it replaces the object's weight."""
+        values = np.array(wrench, dtype=np.float64).reshape(6)
+        external = ExternalWrench(values, int(stamp_ns), bool(in_world_frame))
+        with self._lock:
+            self._external = external
+
+    def input_ages(self, now_ns: int) -> dict[str, Optional[float]]:
+        """Return the age [s] of each input, None when absent or while the clock is zero."""
+        with self._lock:
+            inputs = {'object_pose': self._pose, 'candidates': self._candidates,
+                      'external_wrench': self._external}
+        return {name: (None if value is None or now_ns == 0
+                       else (now_ns - value.stamp_ns) / _NS)
+                for name, value in inputs.items()}
+
+    def _inputs(self) -> tuple[GraspPlannerParameters, Optional[ObjectPose],
+                               Optional[CandidateSet], Optional[ExternalWrench]]:
+        with self._lock:
+            return self._params, self._pose, self._candidates, self._external
+
+    def plan(self, now_ns: int) -> PlanResult:
+        """
+        Rank the grasps of the latest inputs and optimize their contact forces.
+
+        Parameters
+        ----------
+        now_ns : the node's clock [ns]; 0 (sim time before the first /clock) skips the age
+            checks
+
+        Returns
+        -------
+        PlanResult; PLANNED with the grasps best first (possibly none), or another status with
+        a reason and no grasps
+
+        """
+        with self._plan_lock:
+            start = time.perf_counter()
+            params, pose, candidates, external = self._inputs()
+            result = self._plan(params, pose, candidates, external, now_ns, start)
+            result = replace(result, planning_time=time.perf_counter() - start)
+            if result.status is PlanStatus.PLANNED:
+                self._last = result
+                self._last_inputs = (params, pose, candidates)
+            return result
+
+    def reoptimize(self, now_ns: int) -> PlanResult:
+        """
+        Re-solve the best grasp's contact forces for the latest external wrench.
+
+        Falls back to :meth:`plan` when the parameters, the pose or the candidates changed
+        since the last PLANNED result (or there is none).
+
+        Returns
+        -------
+        PlanResult of kind REOPTIMIZE (the same grasps, the best one with new forces), or the
+        result of :meth:`plan`
+
+        """
+        with self._plan_lock:
+            params, pose, candidates, external = self._inputs()
+            last, ranking = self._last, self._ranking
+            if (last is None or pose is None or ranking is None or not last.grasps
+                    or (params, pose, candidates) != self._last_inputs
+                    or len(ranking.optimizers) != len(last.grasps)):
+                return self.plan(now_ns)
+            start = time.perf_counter()
+            stale = self._stale_reason(params, pose, candidates, external, now_ns)
+            if stale:
+                return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose)
+            applied = -external_wrench_in_object_frame(params, pose, external)
+            try:
+                solution = ranking.optimizers[0].solve(applied)
+            except GraspPlannerError as error:
+                return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
+                                         f'force optimization failed: {error}')
+            best = replace(last.grasps[0], force=solution)
+            result = replace(last, kind=PlanKind.REOPTIMIZE, grasps=(best,) + last.grasps[1:],
+                             stamp_ns=self._stamp(pose, candidates, external, now_ns),
+                             applied_wrench=applied,
+                             message=self._message(best, len(last.grasps)),
+                             planning_time=time.perf_counter() - start)
+            self._last = result
+            return result
+
+    def _not_planned(self, status: PlanStatus, reason: str, start: float,
+                     pose: Optional[ObjectPose], message: str = '') -> PlanResult:
+        return PlanResult(status, message=message or reason.replace('_', ' '), reason=reason,
+                          object_pose=pose, planning_time=time.perf_counter() - start)
+
+    @staticmethod
+    def _stamp(pose: ObjectPose, candidates: Optional[CandidateSet],
+               external: Optional[ExternalWrench], now_ns: int) -> int:
+        stamps = [pose.stamp_ns]
+        stamps += [x.stamp_ns for x in (candidates, external) if x is not None]
+        newest = max(stamps)
+        return newest if newest > 0 else int(now_ns)
+
+    @staticmethod
+    def _stale_reason(params: GraspPlannerParameters, pose: Optional[ObjectPose],
+                      candidates: Optional[CandidateSet], external: Optional[ExternalWrench],
+                      now_ns: int) -> str:
+        if now_ns == 0 or params.max_input_age <= 0.0:
+            return ''
+        limit = params.max_input_age * _NS
+        if pose is not None and now_ns - pose.stamp_ns > limit:
+            return 'stale_object_pose'
+        if (candidates is not None and candidates.in_world_frame
+                and now_ns - candidates.stamp_ns > limit):
+            return 'stale_candidates'
+        if external is not None and now_ns - external.stamp_ns > limit:
+            return 'stale_external_wrench'
+        return ''
+
+    def _rank(self, params: GraspPlannerParameters, candidates: CandidateSet) -> _Ranking:
+        ranking_key = _subset(params, RANKING_PARAMETERS)
+        force_key = _subset(params, FORCE_PARAMETERS)
+        cached = self._ranking
+        if (cached is not None and cached.candidates is candidates
+                and cached.ranking_key == ranking_key):
+            if cached.force_key == force_key:
+                return cached
+            return replace(cached, force_key=force_key,
+                           optimizers=self._optimizers(params, cached.grasps))
+        contacts = contacts_with_parameters(candidates.contacts, params)
+        scale = (params.torque_scale if params.torque_scale > 0.0
+                 else automatic_torque_scale(contacts, self._center_of_mass))
+        if len(contacts) < params.fingers:
+            grasps: tuple[RankedGrasp, ...] = ()
+        else:
+            grasps = tuple(rank_grasps(contacts, fingers=params.fingers,
+                                       center_of_mass=self._center_of_mass,
+                                       torque_scale=scale, cone_edges=params.cone_edges,
+                                       metric=params.quality_metric,
+                                       max_grasps=params.max_grasps))
+        frames = tuple(grasp_frame(g.grasp) for g in grasps)
+        return _Ranking(candidates, ranking_key, force_key, grasps, frames,
+                        self._optimizers(params, grasps), scale)
+
+    @staticmethod
+    def _optimizers(params: GraspPlannerParameters,
+                    grasps: Sequence[RankedGrasp]) -> tuple[ForceOptimizer, ...]:
+        bound = params.max_normal_force if params.max_normal_force > 0.0 else None
+        return tuple(ForceOptimizer(g.grasp, params.force_objective, bound)
+                     for g in grasps)
+
+    def _plan(self, params: GraspPlannerParameters, pose: Optional[ObjectPose],
+              candidates: Optional[CandidateSet], external: Optional[ExternalWrench],
+              now_ns: int, start: float) -> PlanResult:
+        if pose is None:
+            return self._not_planned(PlanStatus.NO_OBJECT_POSE, 'no_object_pose', start, pose,
+                                     'waiting for an object pose')
+        if candidates is None:
+            return self._not_planned(PlanStatus.NO_CANDIDATES, 'no_candidates', start, pose,
+                                     'waiting for contact candidates')
+        stale = self._stale_reason(params, pose, candidates, external, now_ns)
+        if stale:
+            return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose,
+                                     f'{stale.replace("_", " ")} (older than max_input_age '
+                                     f'{params.max_input_age:g} s)')
+        applied = -external_wrench_in_object_frame(params, pose, external)
+        try:
+            ranking = self._rank(params, candidates)
+            solutions = [optimizer.solve(applied) for optimizer in ranking.optimizers]
+        except GraspPlannerError as error:
+            _LOG.debug('planning failed', exc_info=True)
+            return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
+                                     f'planning failed: {error}')
+        elapsed = time.perf_counter() - start
+        if elapsed > params.planning_timeout:
+            return self._not_planned(PlanStatus.TIMEOUT, 'planning_timeout', start, pose,
+                                     f'planning took {elapsed:.3g} s, more than '
+                                     f'planning_timeout {params.planning_timeout:g} s')
+        self._ranking = ranking
+        grasps = tuple(PlannedGrasp(ranked, frame[0], frame[1], solution)
+                       for ranked, frame, solution in zip(ranking.grasps, ranking.frames,
+                                                          solutions))
+        message = (self._message(grasps[0], len(grasps)) if grasps else
+                   f'no force-closure grasp of {params.fingers} among '
+                   f'{len(candidates.contacts)} candidates')
+        return PlanResult(PlanStatus.PLANNED, PlanKind.PLAN, message,
+                          self._stamp(pose, candidates, external, now_ns), grasps, pose,
+                          applied, ranking.torque_scale)
+
+    @staticmethod
+    def _message(best: PlannedGrasp, count: int) -> str:
+        forces = ('contact forces optimal' if best.force_feasible else
+                  f'best grasp force optimization {best.force.status.value}, '
+                  'no contact wrenches')
+        return f'{count} force-closure grasp{"s" if count != 1 else ""}; {forces}'
+
+
+ResultT = TypeVar('ResultT')
+
+
+class PlanningWorker(Generic[ResultT]):
+    """
+    One background thread running planning jobs from a one-slot mailbox.
+
+    :meth:`request` leaves a job kind in the slot and returns at once; a PLAN request replaces
+    a waiting REOPTIMIZE one (a plan renews everything), and any number of requests made while
+    a job waits collapse into it. The job reads the latest inputs when it starts, so newer
+    inputs supersede older queued ones without a queue. Each request returns a Future
+    resolved with the result of the first job that starts after it.
+
+    Parameters
+    ----------
+    job : called on the worker thread with the PlanKind to run; its return value resolves the
+        futures. It should not raise; if it does, the futures carry the exception and the
+        worker keeps running.
+    name : thread name
+
+    """
+
+    def __init__(self, job: Callable[[PlanKind], ResultT],
+                 name: str = 'grasp_planner_worker') -> None:
+        self._job = job
+        self._condition = threading.Condition()
+        self._pending: Optional[PlanKind] = None
+        self._waiters: list[Future[ResultT]] = []
+        self._stopping = False
+        self._busy = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> None:
+        """Start the worker thread."""
+        self._thread.start()
+
+    @property
+    def busy(self) -> bool:
+        """True while a job runs."""
+        return self._busy
+
+    @property
+    def stopping(self) -> bool:
+        """True once :meth:`stop` was called."""
+        return self._stopping
+
+    def request(self, kind: PlanKind = PlanKind.PLAN) -> Future[ResultT]:
+        """Leave a job in the mailbox; return a Future of its result."""
+        future: Future[ResultT] = Future()
+        with self._condition:
+            if self._stopping:
+                future.cancel()
+                return future
+            if self._pending is None or kind is PlanKind.PLAN:
+                self._pending = kind
+            self._waiters.append(future)
+            self._condition.notify()
+        return future
+
+    def stop(self, timeout: float = 5.0) -> bool:
+        """
+        Stop after the running job (if any); cancel waiting requests.
+
+        Returns
+        -------
+        True when the thread ended within ``timeout`` seconds
+
+        """
+        with self._condition:
+            self._stopping = True
+            waiters, self._waiters = self._waiters, []
+            self._pending = None
+            self._condition.notify()
+        for future in waiters:
+            future.cancel()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        while True:
+            with self._condition:
+                while self._pending is None and not self._stopping:
+                    self._condition.wait()
+                if self._stopping:
+                    return
+                kind = self._pending
+                waiters, self._waiters = self._waiters, []
+                self._pending = None
+                self._busy = True
+            assert kind is not None
+            try:
+                result = self._job(kind)
+            except Exception as error:  # noqa: B902 - reported through the futures
+                _LOG.exception('planning job failed')
+                for future in waiters:
+                    if future.set_running_or_notify_cancel():
+                        future.set_exception(error)
+            else:
+                for future in waiters:
+                    if future.set_running_or_notify_cancel():
+                        future.set_result(result)
+            finally:
+                self._busy = False
+
+
+class EventCounter:
+    """Thread-safe counts of named events (rejected inputs per reason, planning problems)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._counts: dict[str, int] = {}
+
+    def count(self, key: str) -> int:
+        """Add one to ``key``; return the new count."""
+        with self._lock:
+            self._counts[key] = self._counts.get(key, 0) + 1
+            return self._counts[key]
+
+    def snapshot(self) -> dict[str, int]:
+        """Return a copy of the counts, sorted by key."""
+        with self._lock:
+            return dict(sorted(self._counts.items()))
+
+    def total(self) -> int:
+        """Return the sum of all counts."""
+        with self._lock:
+            return sum(self._counts.values())
