@@ -154,6 +154,17 @@ def test_planar_pair_closure_threshold_is_atan_friction(friction, half_width):
             assert_clean_non_closure(evaluate_grasp(grasp))
 
 
+def test_closure_tolerance_rejects_grasps_within_it_of_the_boundary():
+    # Just inside the threshold the LP margin is 1 - ratio (the two collinear edge forces
+    # carry almost all the weight): above the 1e-6 tolerance closure, below it not.
+    inside = evaluate_grasp(planar_pair(0.5, 1.0, (1 - 1e-4) * 1.0))
+    assert inside.force_closure
+    assert inside.closure_margin == pytest.approx(1e-4, rel=1e-6)
+    borderline = evaluate_grasp(planar_pair(0.5, 1.0, (1 - 1e-8) * 1.0))
+    assert borderline.closure_margin == pytest.approx(1e-8, rel=1e-3)
+    assert_clean_non_closure(borderline)
+
+
 def test_planar_pair_below_threshold_by_angle():
     friction = 0.4
     for angle in (np.arctan(friction) - 0.01, np.arctan(friction) + 0.01):
@@ -202,6 +213,7 @@ def test_two_hard_fingers_are_never_in_closure(friction):
     quality = evaluate_grasp(antipodal_pair(friction=friction))
     assert_clean_non_closure(quality)
     assert quality.rank == 5
+    assert quality.closure_margin == 0.0  # rank short of n: the LP is not run
     rng = np.random.default_rng(3)
     for _ in range(10):
         assert_clean_non_closure(evaluate_grasp(random_grasp(rng, 2, friction=friction)))
@@ -455,8 +467,9 @@ def test_simplex_with_the_origin_as_a_vertex_has_volume_but_no_closure(dim):
 def test_invalid_arguments_name_the_field():
     with pytest.raises(InvalidInputError, match='grasp'):
         evaluate_grasp([Contact([0, 0, 1], [0, 0, -1])])
-    with pytest.raises(InvalidInputError, match='cone_edges'):
-        evaluate_grasp(tripod(), cone_edges=2)
+    for cone_edges in (2, 2.5, 'eight', None):
+        with pytest.raises(InvalidInputError, match='cone_edges'):
+            evaluate_grasp(tripod(), cone_edges=cone_edges)
     with pytest.raises(InvalidInputError, match='wrenches'):
         evaluate_wrenches(np.zeros(6))
     with pytest.raises(InvalidInputError, match='wrenches'):
@@ -677,6 +690,7 @@ def test_ranked_grasp_is_frozen():
     ({'max_grasps': '3'}, 'max_grasps'),
     ({'metric': 'ferrari_canny'}, 'metric'),
     ({'cone_edges': 2}, 'cone_edges'),
+    ({'cone_edges': 'eight'}, 'cone_edges'),
     ({'torque_scale': 0.0}, 'torque_scale'),
     ({'torque_scale': float('inf')}, 'torque_scale'),
     ({'center_of_mass': [0.0, 0.0]}, 'center_of_mass'),

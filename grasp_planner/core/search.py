@@ -19,8 +19,7 @@ import numpy as np
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.contact import Contact, Grasp
 from grasp_planner.core.errors import InvalidInputError
-from grasp_planner.core.quality import evaluate_grasp, GraspQuality
-from grasp_planner.core.wrench import check_cone_edges
+from grasp_planner.core.quality import evaluate_grasp, GraspQuality, validate_cone_edges
 
 #: Metrics a grasp search can rank by; the score is the GraspQuality attribute of that name.
 METRICS = ('epsilon', 'volume')
@@ -139,7 +138,7 @@ def rank_grasps_exhaustive(candidates: Sequence[Contact], fingers: int = 3,
     max_grasps = _check_count(max_grasps, 'max_grasps')
     if metric not in METRICS:
         raise InvalidInputError(f'metric must be one of {", ".join(METRICS)}, got {metric!r}')
-    cone_edges = check_cone_edges(cone_edges)
+    cone_edges = validate_cone_edges(cone_edges)
     scale = _check_torque_scale(torque_scale)
     center = _check_center(center_of_mass, contacts)
     ranked = []
