@@ -1,0 +1,554 @@
+"""
+Grasp quality under uncertainty: probability of force closure by sampling (Dex-Net).
+
+A grasp is perturbed ``samples`` times under an :class:`Uncertainty` model, every perturbed
+grasp is evaluated exactly with :func:`grasp_planner.core.quality.evaluate_grasp`, and the
+fraction in force closure estimates P(force closure) (Mahler et al., ICRA 2016; section 5.4.2 of
+the reference). Conventions are in :mod:`grasp_planner.core`.
+
+Draw order (stable: a plain loop reproduces it, docs/robust.md). With
+``rng = numpy.random.default_rng(seed)``, ``S`` samples, ``k`` contacts and dimension ``d``, the
+standard normal arrays are drawn in this order, always, whatever the standard deviations (a zero
+standard deviation multiplies its draws by 0, so changing one standard deviation never changes
+the draws of another: common random numbers across noise levels):
+
+1. ``position``  ``(S, k, d)`` times ``position_std``
+2. ``normal``    ``(S, k, d - 1)`` times ``normal_std`` (components along t1, t2; planar: t)
+3. ``friction``  ``(S, k)`` times ``friction_std``
+4. ``rotation``  ``(S, 3)`` rotation vector (planar ``(S, 1)`` angle) times ``pose_rotation_std``
+5. ``translation`` ``(S, d)`` times ``pose_translation_std``
+
+Sample ``s`` then builds, per contact ``i`` with nominal p, n, t1 (t2 = n x t1), mu:
+
+- ``n' = normalize(n + normal[s, i, 0] t1 + normal[s, i, 1] t2)`` (planar ``n + normal t``);
+- ``t1' = normalize(t1 - (t1 . n') n')`` (the tangent carried onto the new tangent plane; never
+  degenerate, since ``|t1 . n'| < 1``);
+- ``p' = p + position[s, i]``; ``mu' = max(0, mu + friction[s, i])``;
+- then one rigid motion about the centre of mass c, the same for all contacts of the sample:
+  ``R = exp(rotation[s])`` (Rodrigues), ``p'' = R (p' - c) + c + translation[s]``,
+  ``n'' = R n'``, ``t1'' = R t1'``; c itself stays.
+
+Model, torsional friction, centre of mass and torque scale are kept, except that a hard finger
+whose friction is clipped to 0 becomes a frictionless contact (the same cone, its single edge n
+instead of m copies of it).
+
+Note on the pose terms: rotating every contact about the centre of mass is a symmetry of the
+wrench hull (an orthogonal map of wrench space), and translating every contact relative to the
+centre of mass is an invertible shear of it, so neither changes force closure: the pose terms
+change epsilon (translation only) but never P(force closure). docs/robust.md discusses this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+import math
+from typing import Literal, Sequence, TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from grasp_planner.core._typing import BoolArray, FloatArray
+from grasp_planner.core.contact import Contact, ContactModel, Grasp
+from grasp_planner.core.errors import InvalidInputError, SolverError
+from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_grasp, GraspQuality
+from grasp_planner.core.wrench import check_cone_edges, primitive_wrenches
+
+if TYPE_CHECKING:
+    from grasp_planner.core.search import RankedGrasp
+
+#: Two-sided 95% standard normal quantile, Phi^-1(0.975).
+WILSON_Z_95 = 1.959963984540054
+
+#: The quantile level of epsilon reported as ``epsilon_quantile`` (robust epsilon).
+EPSILON_QUANTILE_LEVEL = 0.1
+
+RobustMetric = Literal['p_force_closure', 'robust_epsilon']
+ROBUST_METRICS: tuple[str, ...] = ('p_force_closure', 'robust_epsilon')
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """
+    Gaussian noise model of a grasp's contacts and of the object pose (DESIGN.md section 3).
+
+    Parameters
+    ----------
+    position_std : [m] each contact position + N(0, s^2 I), independently per contact
+    normal_std : [rad] each normal + N(0, s^2) along each of its tangent axes, renormalized
+    friction_std : each contact's mu + N(0, s^2), clipped at 0
+    pose_translation_std : [m] one translation ~ N(0, s^2 I) per sample, all contacts
+    pose_rotation_std : [rad] one rotation vector ~ N(0, s^2 I) per sample about the centre
+        of mass, all contacts
+
+    Raises
+    ------
+    InvalidInputError
+        naming the field, for a value that is not a finite number >= 0.
+
+    """
+
+    position_std: float = 0.0
+    normal_std: float = 0.0
+    friction_std: float = 0.0
+    pose_translation_std: float = 0.0
+    pose_rotation_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if isinstance(value, bool):
+                raise InvalidInputError(f'{item.name} must be a number, got {value!r}')
+            try:
+                number = float(value)
+            except (TypeError, ValueError) as error:
+                raise InvalidInputError(
+                    f'{item.name} must be a number, got {value!r}') from error
+            if not math.isfinite(number) or number < 0.0:
+                raise InvalidInputError(f'{item.name} must be finite and >= 0, got {value!r}')
+            object.__setattr__(self, item.name, number)
+
+    @property
+    def is_zero(self) -> bool:
+        """True when every standard deviation is 0 (each sample is the nominal grasp)."""
+        return all(getattr(self, item.name) == 0.0 for item in fields(self))
+
+
+@dataclass(frozen=True, eq=False)
+class RobustQuality:
+    """
+    Quality of a grasp under an :class:`Uncertainty`, estimated from samples.
+
+    Attributes
+    ----------
+    p_force_closure : fraction of the samples in force closure, in [0, 1]
+    p_interval : (low, high), the 95% Wilson score interval of p_force_closure
+    epsilon_mean : mean epsilon over all samples (0 for samples not in closure)
+    epsilon_quantile : the 10% quantile of the per-sample epsilon, samples not in closure
+        counting as 0 (numpy's default linear interpolation); the ``robust_epsilon`` metric
+    samples : number of samples S
+    epsilons : (S,) float, per-sample epsilon, in draw order (read-only)
+    force_closure : (S,) bool, per-sample force closure, in draw order (read-only)
+    solver_failures : samples on which qhull or HiGHS failed, counted as not in closure
+
+    """
+
+    p_force_closure: float
+    p_interval: tuple[float, float]
+    epsilon_mean: float
+    epsilon_quantile: float
+    samples: int
+    epsilons: FloatArray = field(repr=False)
+    force_closure: BoolArray = field(repr=False)
+    solver_failures: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class RobustRankedGrasp:
+    """
+    A nominal :class:`RankedGrasp` re-ranked under uncertainty.
+
+    It has every attribute of a RankedGrasp (``contact_indices``, ``grasp``, ``quality``,
+    ``score``), so code written for ranked grasps reads it unchanged; ``score`` is the robust
+    score (P(force closure) or the robust epsilon, per the metric), ``nominal_score`` the
+    score the nominal ranking gave, and ``robust`` the full :class:`RobustQuality`.
+    """
+
+    contact_indices: tuple[int, ...]
+    grasp: Grasp
+    quality: GraspQuality
+    score: float
+    robust: RobustQuality
+    nominal_score: float
+
+
+def wilson_interval(successes: int, trials: int,
+                    z: float = WILSON_Z_95) -> tuple[float, float]:
+    """
+    Wilson score interval of a binomial proportion (Wilson 1927; no continuity correction).
+
+    Parameters
+    ----------
+    successes : int
+        Number of successes x, 0 <= x <= trials.
+    trials : int
+        Number of trials n >= 1.
+    z : float
+        Standard normal quantile; the default gives the two-sided 95% interval.
+
+    Returns
+    -------
+    tuple[float, float]
+        (low, high) with 0 <= low <= x / n <= high <= 1.
+
+    Raises
+    ------
+    InvalidInputError
+        for counts out of range.
+
+    """
+    if trials < 1 or not 0 <= successes <= trials:
+        raise InvalidInputError(
+            f'successes must be in [0, trials] with trials >= 1, got {successes}/{trials}')
+    n = float(trials)
+    p = successes / n
+    z2 = z * z
+    denominator = 1.0 + z2 / n
+    center = (p + z2 / (2.0 * n)) / denominator
+    half = z / denominator * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n))
+    low = 0.0 if successes == 0 else max(0.0, center - half)
+    high = 1.0 if successes == trials else min(1.0, center + half)
+    return (low, high)
+
+
+def rotation_matrices(rotation_vectors: FloatArray) -> FloatArray:
+    """
+    Rotation matrices exp([r]x) of rotation vectors (Rodrigues), vectorized.
+
+    Parameters
+    ----------
+    rotation_vectors : (S, 3) or (S, 1) float
+        Axis times angle [rad]; or planar angles [rad].
+
+    Returns
+    -------
+    (S, 3, 3) or (S, 2, 2) float
+        Rotation matrices.
+
+    """
+    vectors = np.asarray(rotation_vectors, dtype=np.float64)
+    if vectors.shape[1] == 1:
+        cos, sin = np.cos(vectors[:, 0]), np.sin(vectors[:, 0])
+        return np.stack([np.stack([cos, -sin], axis=-1), np.stack([sin, cos], axis=-1)], axis=1)
+    angle = np.linalg.norm(vectors, axis=1)
+    safe = np.where(angle > 0.0, angle, 1.0)
+    axis = vectors / safe[:, None]
+    x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
+    zero = np.zeros_like(x)
+    cross = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                      np.stack([-y, x, zero], -1)], axis=1)
+    sin = np.sin(angle)[:, None, None]
+    versine = (1.0 - np.cos(angle))[:, None, None]
+    return np.asarray(np.eye(3) + sin * cross + versine * (cross @ cross), dtype=np.float64)
+
+
+def _check_samples(samples: int) -> int:
+    if isinstance(samples, bool) or int(samples) != samples or samples < 1:
+        raise InvalidInputError(f'samples must be an integer >= 1, got {samples!r}')
+    return int(samples)
+
+
+def _check_seed(seed: int) -> int:
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise InvalidInputError(f'seed must be an integer >= 0, got {seed!r}')
+    return int(seed)
+
+
+def perturbed_grasps(grasp: Grasp, uncertainty: Uncertainty, samples: int = 100,
+                     seed: int = 0) -> list[Grasp]:
+    """
+    Draw ``samples`` perturbed copies of a grasp (draw order in the module docstring).
+
+    Parameters
+    ----------
+    grasp : Grasp
+        The nominal grasp (3D or planar), in the object frame.
+    uncertainty : Uncertainty
+        The noise model.
+    samples : int
+        S >= 1.
+    seed : int
+        Seed >= 0 of ``numpy.random.default_rng``.
+
+    Returns
+    -------
+    list[Grasp]
+        S perturbed grasps, in draw order.
+
+    Raises
+    ------
+    InvalidInputError
+        for a bad ``samples`` or ``seed``.
+
+    """
+    count = _check_samples(samples)
+    rng = np.random.default_rng(_check_seed(seed))
+    k, dim = grasp.num_contacts, grasp.dim
+    position_noise = rng.standard_normal((count, k, dim)) * uncertainty.position_std
+    normal_noise = rng.standard_normal((count, k, dim - 1)) * uncertainty.normal_std
+    friction_noise = rng.standard_normal((count, k)) * uncertainty.friction_std
+    rotation_noise = rng.standard_normal((count, 3 if dim == 3 else 1)) \
+        * uncertainty.pose_rotation_std
+    translation_noise = rng.standard_normal((count, dim)) * uncertainty.pose_translation_std
+
+    rotations = np.stack([c.rotation for c in grasp.contacts])      # (k, d, d), columns frame
+    tangents = rotations[:, :, :dim - 1]                             # (k, d, d - 1)
+    normals = grasp.normals                                          # (k, d)
+    moved_normals = normals[None] + np.einsum('kdt,skt->skd', tangents, normal_noise)
+    moved_normals /= np.linalg.norm(moved_normals, axis=-1, keepdims=True)
+    assert grasp.center_of_mass is not None
+    center = grasp.center_of_mass
+    pose = rotation_matrices(rotation_noise)                        # (S, d, d)
+    local = grasp.positions[None] + position_noise - center
+    positions = np.einsum('sij,skj->ski', pose, local) + center + translation_noise[:, None, :]
+    normals_out = np.einsum('sij,skj->ski', pose, moved_normals)
+    friction = np.maximum(
+        0.0, np.array([c.friction for c in grasp.contacts])[None] + friction_noise)
+    if dim == 3:
+        first = rotations[:, :, 0]                                   # (k, 3) nominal t1
+        carried = first[None] - np.sum(first[None] * moved_normals, axis=-1,
+                                       keepdims=True) * moved_normals
+        carried /= np.linalg.norm(carried, axis=-1, keepdims=True)
+        tangents_out = np.einsum('sij,skj->ski', pose, carried)
+
+    result = []
+    for s in range(count):
+        contacts = []
+        for i, nominal in enumerate(grasp.contacts):
+            mu = float(friction[s, i])
+            # A hard finger without friction has the frictionless cone: say so, rather than
+            # hand qhull m identical edges.
+            model = ContactModel.FRICTIONLESS \
+                if mu == 0.0 and nominal.model is ContactModel.HARD_FINGER else nominal.model
+            contacts.append(Contact(
+                positions[s, i], normals_out[s, i], mu, model,
+                nominal.torsional_friction, tangents_out[s, i] if dim == 3 else None))
+        result.append(Grasp(tuple(contacts), center, grasp.torque_scale))
+    return result
+
+
+def robust_quality(grasp: Grasp, uncertainty: Uncertainty, samples: int = 100, seed: int = 0,
+                   cone_edges: int = 8) -> RobustQuality:
+    """
+    Estimate P(force closure) and robust epsilon of a grasp by sampling (Dex-Net).
+
+    Each perturbed grasp of :func:`perturbed_grasps` is decided as
+    ``evaluate_grasp(perturbed, cone_edges)`` decides it, with the same epsilon; the same seed
+    gives the same answer. Most samples skip evaluate_grasp's closure LP by exact shortcuts
+    (docs/robust.md, "Evaluation"): a separating direction proves non-closure, and a hull
+    radius far above the LP tolerance proves closure; samples near the boundary get the full
+    evaluate_grasp. A sample on which the solvers fail (:class:`SolverError`, not expected in
+    practice) counts as not in closure and is counted in ``solver_failures``.
+
+    Parameters
+    ----------
+    grasp : Grasp
+        The nominal grasp, in the object frame.
+    uncertainty : Uncertainty
+        The noise model.
+    samples : int
+        S >= 1.
+    seed : int
+        Seed >= 0 of ``numpy.random.default_rng``.
+    cone_edges : int
+        m >= 3, edges per linearized friction cone.
+
+    Returns
+    -------
+    RobustQuality
+        The estimates, with the per-sample results.
+
+    Raises
+    ------
+    InvalidInputError
+        for a bad ``grasp``, ``uncertainty``, ``samples``, ``seed`` or ``cone_edges``.
+
+    """
+    if not isinstance(grasp, Grasp):
+        raise InvalidInputError(f'grasp must be a Grasp, got {type(grasp).__name__}')
+    if not isinstance(uncertainty, Uncertainty):
+        raise InvalidInputError(
+            f'uncertainty must be an Uncertainty, got {type(uncertainty).__name__}')
+    edges = check_cone_edges(cone_edges)
+    draws = perturbed_grasps(grasp, uncertainty, samples, seed)
+    directions = _candidate_directions(grasp, edges)
+    closure = np.zeros(len(draws), dtype=bool)
+    epsilons = np.zeros(len(draws))
+    failures = 0
+    for index, sample in enumerate(draws):
+        try:
+            closure[index], epsilons[index] = _sample_quality(sample, edges, directions)
+        except SolverError:
+            failures += 1
+    return summarize(closure, epsilons, failures)
+
+
+#: Relative margin (of the wrench scale R) beyond which the shortcuts of robust_quality decide
+#: a sample without the closure LP: 100 times the LP's closure tolerance (1e-6).
+DECISIVE_MARGIN = 1e-4
+
+
+def _candidate_directions(grasp: Grasp, cone_edges: int) -> FloatArray:
+    """
+    Return unit wrench directions likely to separate a perturbed grasp's wrenches from the origin.
+
+    The outward facet normals of the nominal wrench hull (a sample that leaves closure
+    usually does so across a facet near a nominal one) and the coordinate axes.
+
+    Returns
+    -------
+    (n, C) float, unit columns
+
+    """
+    dim = grasp.wrench_dim
+    axes = np.hstack([np.eye(dim), -np.eye(dim)])
+    wrenches, _ = primitive_wrenches(grasp, cone_edges)
+    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    if wrenches.shape[0] <= dim or scale == 0.0:
+        return axes
+    try:
+        hull = ConvexHull(wrenches / scale)
+    except QhullError:
+        return axes
+    normals = hull.equations[:, :-1]
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.asarray(np.hstack([normals.T, axes]), dtype=np.float64)
+
+
+def _sample_quality(sample: Grasp, cone_edges: int,
+                    directions: FloatArray) -> tuple[bool, float]:
+    """
+    Force closure and epsilon of one grasp, equal to :func:`evaluate_grasp`'s.
+
+    Mirrors ``evaluate_wrenches`` on the same normalized wrenches ``W / R`` and its
+    tolerances, and skips its closure LP where the answer is certain:
+
+    - a direction u with ``max_j u . w_j / R < -DECISIVE_MARGIN`` separates the wrenches from
+      the origin, so no positive combination sums to zero (the LP is infeasible): not in
+      closure;
+    - rank or count short of the wrench dimension: not in closure (evaluate_grasp's LP is not
+      run then either);
+    - the hull qhull builds from the same array has its nearest facet at distance ``e``; for
+      ``e > DECISIVE_MARGIN`` the LP margin is at least ``e / (1 + e)``, far above its
+      tolerance, so closure holds with epsilon ``e R``, the very number evaluate_grasp
+      returns; for ``e < -DECISIVE_MARGIN`` that facet separates: not in closure.
+
+    Anything else (near the boundary) is evaluated by :func:`evaluate_grasp` itself.
+    """
+    wrenches, _ = primitive_wrenches(sample, cone_edges)
+    count, dim = wrenches.shape
+    scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
+    if scale == 0.0 or count < dim + 1:
+        return False, 0.0
+    unit = wrenches / scale
+    if float(np.min(np.max(unit @ directions, axis=0))) < -DECISIVE_MARGIN:
+        return False, 0.0
+    tolerances = DEFAULT_TOLERANCES
+    singular = np.linalg.svd(unit, compute_uv=False)
+    cutoff = tolerances.rank * float(singular[0])
+    if int(np.count_nonzero(singular > cutoff)) < dim:
+        return False, 0.0
+    centred = unit - unit.mean(axis=0)
+    if int(np.count_nonzero(np.linalg.svd(centred, compute_uv=False) > cutoff)) < dim:
+        return False, 0.0
+    try:
+        hull = ConvexHull(unit)
+    except QhullError:
+        hull = None
+    if hull is not None:
+        distances = -hull.equations[:, -1]
+        nearest = float(distances[int(np.argmin(distances))])
+        if nearest > DECISIVE_MARGIN:
+            return True, nearest * scale
+        if nearest < -DECISIVE_MARGIN:
+            return False, 0.0
+    quality = evaluate_grasp(sample, cone_edges)
+    return bool(quality.force_closure), float(quality.epsilon)
+
+
+def summarize(force_closure: BoolArray, epsilons: FloatArray,
+              solver_failures: int = 0) -> RobustQuality:
+    """
+    Build a :class:`RobustQuality` from per-sample results.
+
+    Parameters
+    ----------
+    force_closure : (S,) bool
+        Per-sample force closure, S >= 1.
+    epsilons : (S,) float
+        Per-sample epsilon >= 0; entries where not in closure are taken as 0.
+    solver_failures : int
+        Samples counted as not in closure because the solvers failed.
+
+    """
+    closure = np.array(force_closure, dtype=bool)
+    values = np.where(closure, np.asarray(epsilons, dtype=np.float64), 0.0)
+    closure.setflags(write=False)
+    values.setflags(write=False)
+    count = int(closure.shape[0])
+    hits = int(np.count_nonzero(closure))
+    return RobustQuality(
+        p_force_closure=hits / count,
+        p_interval=wilson_interval(hits, count),
+        epsilon_mean=float(np.mean(values)),
+        epsilon_quantile=float(np.quantile(values, EPSILON_QUANTILE_LEVEL)),
+        samples=count,
+        epsilons=values,
+        force_closure=closure,
+        solver_failures=int(solver_failures))
+
+
+def grasp_seed(seed: int, contact_indices: Sequence[int]) -> int:
+    """
+    Derive a grasp's sampling seed from a base seed and its candidate indices.
+
+    ``numpy.random.SeedSequence([seed, len(indices), *indices])``, first 63-bit word: a grasp
+    keeps its samples whatever else is in the pool.
+    """
+    entropy = [_check_seed(seed), len(contact_indices)] + [int(i) for i in contact_indices]
+    state = np.random.SeedSequence(entropy).generate_state(1, dtype=np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
+def robust_rerank(ranked: Sequence['RankedGrasp'], uncertainty: Uncertainty,
+                  samples: int = 100, seed: int = 0,
+                  metric: RobustMetric = 'p_force_closure',
+                  cone_edges: int = 8) -> list[RobustRankedGrasp]:
+    """
+    Re-rank a pool of nominal grasps by a robust metric, best first.
+
+    Parameters
+    ----------
+    ranked : sequence of RankedGrasp
+        Nominal grasps, e.g. from ``rank_grasps`` (their order is only a tie-break of last
+        resort: the sort is stable).
+    uncertainty : Uncertainty
+        The noise model.
+    samples : int
+        S >= 1 per grasp.
+    seed : int
+        Base seed; grasp g is sampled with ``grasp_seed(seed, g.contact_indices)``.
+    metric : str
+        ``'p_force_closure'``: P(force closure), ties broken by nominal epsilon;
+        ``'robust_epsilon'``: the 10% quantile of epsilon (``epsilon_quantile``), ties broken
+        by P(force closure), then nominal epsilon.
+    cone_edges : int
+        m >= 3.
+
+    Returns
+    -------
+    list[RobustRankedGrasp]
+        As many as ``ranked``, best first, with ``score`` the robust score.
+
+    Raises
+    ------
+    InvalidInputError
+        for an unknown metric or bad sampling arguments.
+
+    """
+    if metric not in ROBUST_METRICS:
+        raise InvalidInputError(
+            f'metric must be one of {", ".join(ROBUST_METRICS)}, got {metric!r}')
+    result = []
+    for item in ranked:
+        robust = robust_quality(item.grasp, uncertainty, samples,
+                                grasp_seed(seed, item.contact_indices), cone_edges)
+        score = robust.p_force_closure if metric == 'p_force_closure' \
+            else robust.epsilon_quantile
+        result.append(RobustRankedGrasp(tuple(item.contact_indices), item.grasp, item.quality,
+                                        float(score), robust, float(item.score)))
+    if metric == 'p_force_closure':
+        result.sort(key=lambda g: (-g.robust.p_force_closure, -g.quality.epsilon))
+    else:
+        result.sort(key=lambda g: (-g.robust.epsilon_quantile, -g.robust.p_force_closure,
+                                   -g.quality.epsilon))
+    return result
