@@ -10,6 +10,7 @@ publishes, so the executor never waits for a plan. Parameters come from the one 
 
 from __future__ import annotations
 
+from concurrent.futures import CancelledError
 from contextlib import contextmanager
 from typing import Any, Iterator, Optional
 
@@ -154,6 +155,11 @@ class GraspPlannerNode(Node):
         return self._planner
 
     @property
+    def planning_idle(self) -> bool:
+        """True when no plan runs or waits (every received input has been planned on)."""
+        return self._worker.idle
+
+    @property
     def last_result(self) -> Optional[PlanResult]:
         """The last planning result (published or not)."""
         return self._last_result
@@ -205,6 +211,9 @@ class GraspPlannerNode(Node):
             result = self._worker.request(PlanKind.PLAN).result(timeout=wait)
         except TimeoutError:
             response.success, response.message = False, f'no plan within {wait:g} s'
+            return response
+        except CancelledError:
+            response.success, response.message = False, 'the node is shutting down'
             return response
         response.success = result.status is PlanStatus.PLANNED
         response.message = result.message

@@ -560,6 +560,12 @@ class PlanningWorker(Generic[ResultT]):
         return self._busy
 
     @property
+    def idle(self) -> bool:
+        """True when no job runs and none waits."""
+        with self._condition:
+            return self._pending is None and not self._busy
+
+    @property
     def stopping(self) -> bool:
         """True once :meth:`stop` was called."""
         return self._stopping
@@ -621,7 +627,8 @@ class PlanningWorker(Generic[ResultT]):
                     if future.set_running_or_notify_cancel():
                         future.set_result(result)
             finally:
-                self._busy = False
+                with self._condition:
+                    self._busy = False
 
 
 class EventCounter:

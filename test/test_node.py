@@ -128,6 +128,10 @@ class Harness:
         assert message is not None, f'no message on ~/{name} within {WAIT} s'
         return message
 
+    def settle(self):
+        """Wait until the node has planned on everything it received."""
+        assert wait_until(lambda: self.node.planning_idle), 'the planner stayed busy'
+
     def stamp(self):
         return self.peer.get_clock().now().to_msg()
 
@@ -269,6 +273,7 @@ def test_friction_change_replans_live(harness):
     h.publish_pose()
     h.publish_candidates(tripod_contacts())
     first = msg_adapters.multiarray_to_scores(h.wait_for('grasp_scores'))
+    h.settle()
     seen = h.count('grasp_scores')
     [result] = h.node.set_parameters([Parameter('friction_coefficient', value=0.9)])
     assert result.successful
@@ -283,6 +288,7 @@ def test_plan_service_reports_the_count_or_the_reason(harness):
     h.publish_pose()
     h.publish_candidates(tripod_contacts())
     h.wait_for('contact_wrenches')
+    h.settle()
     seen = h.count('ranked_grasps')
     reply = h.call_plan()
     assert reply.success and reply.message.startswith('1 force-closure grasp;')
@@ -309,6 +315,7 @@ def test_object_and_world_frame_candidates_give_the_same_world_wrenches(harness)
     contacts = tripod_contacts(radius=0.06)
     h.publish_candidates(contacts, frame='object', stamp=stamp)
     in_object = h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.settle()
     seen = h.count('contact_wrenches')
     h.publish_candidates(contacts, frame='world', transform=(rotation, translation),
                          stamp=stamp)
@@ -329,6 +336,7 @@ def test_world_frame_cloud_candidates_give_the_same_world_wrenches(harness):
     contacts = tripod_contacts()
     h.publish_candidates(contacts, frame='object', stamp=stamp)
     in_object = h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.settle()
     seen = h.count('contact_wrenches')
     cloud_pub.publish(msg_adapters.contacts_to_cloud(
         contacts, Header(frame_id='world', stamp=stamp), object_transform=(rotation, translation),
@@ -343,13 +351,16 @@ def test_external_wrench_reoptimizes_the_contact_wrenches(harness):
     h.publish_pose()
     h.publish_candidates(tripod_contacts())
     h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.settle()
     ranked_seen = h.count('ranked_grasps')
     seen = h.count('contact_wrenches')
     push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
     push.wrench.force.z = -2.0
     push.wrench.torque.z = 0.01
+    start = time.perf_counter()
     h.wrench_pub.publish(push)
     wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
+    print(f'external_wrench -> contact_wrenches: {1000 * (time.perf_counter() - start):.1f} ms')
     np.testing.assert_allclose(wrenches[:, :3].sum(axis=0), [0.0, 0.0, 2.0], atol=1e-6)
     assert h.count('ranked_grasps') == ranked_seen  # re-optimized, not re-ranked
 
