@@ -623,13 +623,14 @@ def optimize_forces(grasp: Grasp, wrench: ArrayLike,
 # Linearized cone QP with OSQP
 
 
-def _edge_map(grasp: Grasp, cone_edges: int) -> Any:
+def _edge_map(grasp: Grasp, cone_edges: int) -> FloatArray:
     """
-    Sparse M (N, V) with stacked contact variables = M @ edge weights (all weights >= 0).
+    Return M (N, V): stacked contact variables = M @ edge weights (all weights >= 0).
 
     Contact-frame edges have unit normal component: ``[mu cos theta_j, mu sin theta_j, 1]``
     (3D), ``[+-mu, 1]`` (planar), ``[1]`` (frictionless). A soft finger has each edge twice,
-    with torsion ``+gamma`` and ``-gamma`` per unit normal force.
+    with torsion ``+gamma`` and ``-gamma`` per unit normal force. Dense: the matrices are
+    small, and scipy.sparse costs more than it saves here.
     """
     theta = 2.0 * np.pi * np.arange(cone_edges) / cone_edges
     blocks = []
@@ -645,7 +646,15 @@ def _edge_map(grasp: Grasp, cone_edges: int) -> Any:
                 gamma = contact.torsional_friction * np.ones((1, cone_edges))
                 edges = np.block([[edges, edges], [gamma, -gamma]])
             blocks.append(edges)
-    return sparse.block_diag(blocks, format='csc')
+    rows = sum(block.shape[0] for block in blocks)
+    cols = sum(block.shape[1] for block in blocks)
+    matrix = np.zeros((rows, cols))
+    row = col = 0
+    for block in blocks:
+        matrix[row:row + block.shape[0], col:col + block.shape[1]] = block
+        row += block.shape[0]
+        col += block.shape[1]
+    return matrix
 
 
 _OSQP_STATUS = {
@@ -715,9 +724,13 @@ def optimize_forces_linearized(grasp: Grasp, wrench: ArrayLike, cone_edges: int 
     force_rows = layout.force_index[layout.force_index < layout.num_variables]
     to_forces = edge_map[np.sort(force_rows)]
     hessian = sparse.csc_matrix(2.0 * (to_forces.T @ to_forces))
-    normal_rows = edge_map[layout.force_index[:, 2]]
-    inequality = None if bound is None else sparse.csc_matrix(normal_rows)
-    upper = None if bound is None else np.full(grasp.num_contacts, bound)
+    # Weights >= 0 and the normal bound as one inequality block, so that qpsolvers stacks
+    # a single sparse matrix (its bound handling adds an identity and another stack).
+    inequality = -np.eye(num_weights)
+    upper = np.zeros(num_weights)
+    if bound is not None:
+        inequality = np.vstack([inequality, edge_map[layout.force_index[:, 2]]])
+        upper = np.concatenate([upper, np.full(grasp.num_contacts, bound)])
     initial = None
     if warm_start is not None:
         if not isinstance(warm_start, ForceSolution) or warm_start.forces.shape != (
@@ -726,11 +739,11 @@ def optimize_forces_linearized(grasp: Grasp, wrench: ArrayLike, cone_edges: int 
         previous = np.zeros(layout.num_variables + 1)
         previous[layout.force_index] = warm_start.forces
         previous[layout.torsion_index] = warm_start.torsion
-        guess = np.linalg.lstsq(edge_map.toarray(), previous[:-1], rcond=None)[0]
+        guess = np.linalg.lstsq(edge_map, previous[:-1], rcond=None)[0]
         initial = np.maximum(guess, 0.0)
     problem = qpsolvers.Problem(
-        hessian, np.zeros(num_weights), inequality, upper,
-        sparse.csc_matrix(layout.grasp_map @ edge_map), target, np.zeros(num_weights), None)
+        hessian, np.zeros(num_weights), sparse.csc_matrix(inequality), upper,
+        sparse.csc_matrix(layout.grasp_map @ edge_map), target)
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():
