@@ -8,7 +8,10 @@ package_name = 'grasp_planner'
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    # Only the two import roots of DESIGN.md section 5: not test/, bench/ or scripts/.
+    packages=find_packages(
+        include=['grasp_planner', 'grasp_planner.*', 'msg_adapters', 'msg_adapters.*'],
+        exclude=['test', 'test.*']),
     package_data={package_name: ['data/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
