@@ -96,8 +96,6 @@ def test_cone_edges_validation_names_the_field(cone_edges):
         cone_edge_forces(contact, cone_edges)
 
 
-@pytest.mark.xfail(strict=True, raises=(ValueError, TypeError),
-                   reason='wrench.check_cone_edges lets int() raise a bare error for non-numbers')
 @pytest.mark.parametrize('cone_edges', ['eight', None])
 def test_non_numeric_cone_edges_name_the_field(cone_edges):
     contact = Contact([0, 0, 0.1], [0, 0, -1])

@@ -314,19 +314,8 @@ def gws_epsilon(grasp: Grasp, cone_edges: int = 8, *, max_points: int = 5000,
 
 
 def validate_cone_edges(cone_edges: int) -> int:
-    """
-    Return cone_edges as an int, or raise InvalidInputError naming it.
-
-    Like :func:`grasp_planner.core.wrench.check_cone_edges` (m >= 3), and also for values that
-    are not numbers at all, for which that function lets int() raise a bare error.
-    """
-    try:
-        return check_cone_edges(cone_edges)
-    except InvalidInputError:
-        raise
-    except (TypeError, ValueError) as error:
-        raise InvalidInputError(
-            f'cone_edges must be an integer >= 3, got {cone_edges!r}') from error
+    """Return cone_edges as an int, or raise InvalidInputError naming it (m >= 3)."""
+    return check_cone_edges(cone_edges)
 
 
 def _check_wrenches(wrenches: ArrayLike) -> FloatArray:

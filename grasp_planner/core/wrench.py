@@ -17,7 +17,9 @@ from grasp_planner.core.errors import InvalidInputError
 
 def check_cone_edges(cone_edges: int) -> int:
     """Validate the number m of edges of a linearized friction cone (3D needs m >= 3)."""
-    if isinstance(cone_edges, bool) or int(cone_edges) != cone_edges or cone_edges < 3:
+    valid = (isinstance(cone_edges, (int, np.integer)) and not isinstance(cone_edges, bool)
+             and cone_edges >= 3)
+    if not valid:
         raise InvalidInputError(f'cone_edges must be an integer >= 3, got {cone_edges!r}')
     return int(cone_edges)
 
