@@ -30,6 +30,7 @@ import time
 from typing import Any, Optional, Union
 import warnings
 
+import clarabel
 from grasp_planner.core._typing import ArrayLike, FloatArray, IntArray
 from grasp_planner.core.contact import ContactModel, Grasp
 from grasp_planner.core.errors import InvalidInputError, SolverError
@@ -314,8 +315,6 @@ class _Rows:
 
 def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
                 max_normal_force: Optional[float]) -> _Socp:
-    import clarabel
-
     n = grasp.wrench_dim
     total = layout.num_variables
     epigraph = objective is ForceObjective.MIN_MAX_FORCE
@@ -415,8 +414,6 @@ def _csc(rows: IntArray, cols: IntArray, vals: FloatArray, shape: tuple[int, int
 
 
 def _clarabel_settings() -> Any:
-    import clarabel
-
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     # Presolve only drops rows with infinite bounds (there are none) but forbids data updates.
@@ -431,8 +428,6 @@ def _clarabel_settings() -> Any:
 
 
 def _clarabel_status_map() -> dict[Any, SolveStatus]:
-    import clarabel
-
     status = clarabel.SolverStatus
     return {
         status.Solved: SolveStatus.OPTIMAL,
@@ -543,8 +538,6 @@ class ForceOptimizer:
 
 
 def _new_solver(socp: _Socp, rhs: FloatArray) -> Any:
-    import clarabel
-
     try:
         return clarabel.DefaultSolver(socp.P, socp.q, socp.A, rhs, socp.cones,
                                       _clarabel_settings())
@@ -712,7 +705,7 @@ def optimize_forces_linearized(grasp: Grasp, wrench: ArrayLike, cone_edges: int 
         when OSQP or qpsolvers raises.
 
     """
-    import qpsolvers
+    import qpsolvers  # here, not at the top: importing it takes about a second
 
     grasp = _check_grasp(grasp)
     edges = check_cone_edges(cone_edges)
