@@ -27,6 +27,7 @@ import json
 import math
 import os
 import tempfile
+import threading
 from typing import Any, Optional, Protocol, Sequence
 
 import numpy as np
@@ -454,3 +455,75 @@ def parse_state(state: Any, object_id: str = '') -> tuple[list[BanditArm], int]:
                               _count(entry['successes'], f'{where}.successes'),
                               _count(entry['failures'], f'{where}.failures')))
     return arms, next_arm
+
+
+class BanditSession:
+    """
+    The bandit as a planner drives it: one committed choice at a time, until its outcome.
+
+    :meth:`choose` picks a grasp by Thompson sampling and commits to it: later planning cycles
+    choose the same arm again, as long as it is among the offered grasps, so the grasp the
+    robot is executing stays the published best while inputs refresh. :meth:`report` records
+    the outcome on the committed arm and releases it; the next :meth:`choose` draws anew. An
+    outcome with nothing committed is ignored (the caller counts it). If the committed arm
+    leaves the offered grasps (new candidates), a new choice replaces it. Thread-safe.
+
+    Parameters
+    ----------
+    bandit : GraspBandit
+        The arms and their evidence.
+    rng : numpy.random.Generator
+        Source of the Thompson draws.
+
+    """
+
+    def __init__(self, bandit: GraspBandit, rng: np.random.Generator) -> None:
+        self.bandit = bandit
+        self._rng = rng
+        self._lock = threading.Lock()
+        self._pending: Optional[str] = None
+
+    @property
+    def pending(self) -> Optional[str]:
+        """Arm id of the committed choice, None when an outcome was reported since."""
+        return self._pending
+
+    def choose(self, ranked: Sequence[RobustCandidate]) -> int:
+        """
+        Return the index of the grasp to publish first: the committed arm, or a new draw.
+
+        Every offered grasp is registered (its P(force closure) refreshes its arm's prior).
+
+        Raises
+        ------
+        InvalidInputError
+            for an empty ranked list.
+
+        """
+        if not ranked:
+            raise InvalidInputError('ranked must hold at least one grasp')
+        with self._lock:
+            arms = [self.bandit.register(item.grasp, item.robust.p_force_closure)
+                    for item in ranked]
+            if self._pending in arms:
+                return arms.index(self._pending)
+            index = self.bandit.select(ranked, self._rng)
+            self._pending = arms[index]
+            return index
+
+    def report(self, success: bool) -> Optional[str]:
+        """
+        Record the outcome of the committed choice; return its arm id, None if none waits.
+
+        Raises
+        ------
+        BanditStateError
+            when the state file cannot be written (the outcome is recorded in memory and the
+            choice released all the same).
+
+        """
+        with self._lock:
+            arm_id, self._pending = self._pending, None
+            if arm_id is not None:
+                self.bandit.record(arm_id, success)
+            return arm_id

@@ -11,6 +11,7 @@ import sys
 import time
 
 from grasp_planner.bandit import (
+    BanditSession,
     BanditStateError,
     grasp_distance,
     GraspBandit,
@@ -245,3 +246,24 @@ def test_state_survives_a_kill_between_updates(tmp_path):
     assert previous > 0
     # Temporary files of writes cut short are removed when the state is next loaded.
     assert os.listdir(tmp_path) == ['state.json']
+
+
+def test_a_session_keeps_its_choice_until_the_outcome_arrives():
+    session = BanditSession(GraspBandit(prior_strength=0.0), np.random.default_rng(1))
+    pool = [candidate(pair(y=0.01 * i), 0.5) for i in range(4)]
+    assert session.report(True) is None
+    first = session.choose(pool)
+    committed = session.pending
+    # Re-plans with the same grasps (in another order) keep publishing the committed arm.
+    for _ in range(10):
+        shuffled = pool[::-1]
+        assert shuffled[session.choose(shuffled)] is pool[first]
+    assert session.report(False) == committed and session.pending is None
+    assert session.report(True) is None
+    assert session.bandit.arm(committed).failures == 1
+    assert session.bandit.arm(committed).successes == 0
+    # Once the committed grasp leaves the pool, a new choice replaces it.
+    session.choose(pool)
+    remaining = [c for c in pool if session.bandit.match(c.grasp) != session.pending]
+    session.choose(remaining)
+    assert session.pending in {session.bandit.match(c.grasp) for c in remaining}
