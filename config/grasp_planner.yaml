@@ -26,8 +26,10 @@ grasp_planner:
     # lambda [1/m] multiplying torques in the quality metrics; 0 = 1 / (largest distance of a
     # candidate to the centre of mass). ([0, 1e6])
     torque_scale: 0.0
-    # Ranking metric: epsilon (largest ball in the wrench hull) or volume (of the hull). (one
-    # of: epsilon, volume)
+    # Ranking metric: epsilon (largest ball in the wrench hull) or volume (of the hull), or
+    # under the noise model: p_force_closure (probability of force closure) or robust_epsilon
+    # (its 10% epsilon quantile), docs/robust.md. (one of: epsilon, volume, p_force_closure,
+    # robust_epsilon)
     quality_metric: 'epsilon'
     # Objective of the contact force optimization: the largest contact force, the sum of
     # squared forces, or feasibility only. (one of: min_max_force, min_sum_squares,
@@ -54,3 +56,32 @@ grasp_planner:
     planning_timeout: 1.0
     # Path of the object mesh (centre of mass, size); accepted and stored, not yet loaded.
     object_mesh: ''
+    # Noise model: standard deviation [m] of each contact position, per axis (robust metrics
+    # and bandit priors). ([0, 1])
+    position_std: 0.002
+    # Noise model: standard deviation [rad] of each contact normal along each of its tangents.
+    # ([0, 3.2])
+    normal_std: 0.05
+    # Noise model: standard deviation of each friction coefficient (clipped at 0). ([0, 10])
+    friction_std: 0.1
+    # Noise model: standard deviation [m] of one translation of all contacts per sample, per
+    # axis. ([0, 1])
+    pose_translation_std: 0.0
+    # Noise model: standard deviation [rad] of one rotation vector of all contacts about the
+    # centre of mass per sample, per axis. ([0, 3.2])
+    pose_rotation_std: 0.0
+    # Samples of the noise model per grasp for the robust metrics and bandit priors; about 5 to
+    # 10 ms each for three fingers. ([1, 100000])
+    robust_samples: 20
+    # Nominal grasps (best by epsilon) evaluated under the noise model; at most this many are
+    # published with a robust metric or the bandit. ([1, 1000])
+    robust_pool: 5
+    # Publish first the grasp a Thompson-sampling bandit chooses, and learn from outcomes on
+    # ~/grasp_outcome.
+    bandit_enabled: false
+    # JSON file of the bandit evidence for this object, loaded at start and rewritten
+    # atomically on each outcome; empty = no persistence. Read-only.
+    bandit_state_file: ''
+    # Outcomes the noise-model prior P(force closure) of a grasp is worth in the bandit (0 =
+    # uniform priors). ([0, 1e6])
+    bandit_prior_strength: 10.0

@@ -31,7 +31,7 @@ ParameterValue = Union[bool, int, float, str]
 Validator = Callable[['GraspPlannerParameters'], str]
 
 CONTACT_MODELS = ('frictionless', 'hard_finger', 'soft_finger')
-QUALITY_METRICS = ('epsilon', 'volume')
+QUALITY_METRICS = ('epsilon', 'volume', 'p_force_closure', 'robust_epsilon')
 FORCE_OBJECTIVES = ('min_max_force', 'min_sum_squares', 'feasibility')
 
 
@@ -181,7 +181,9 @@ class GraspPlannerParameters:
         'distance of a candidate to the centre of mass).', bounds=(0.0, 1.0e6))
     quality_metric: str = parameter(
         'epsilon', 'Ranking metric: epsilon (largest ball in the wrench hull) or volume (of '
-        'the hull).', choices=QUALITY_METRICS)
+        'the hull), or under the noise model: p_force_closure (probability of force closure) '
+        'or robust_epsilon (its 10% epsilon quantile), docs/robust.md.',
+        choices=QUALITY_METRICS)
     force_objective: str = parameter(
         'min_max_force', 'Objective of the contact force optimization: the largest contact '
         'force, the sum of squared forces, or feasibility only.', choices=FORCE_OBJECTIVES)
@@ -210,6 +212,36 @@ class GraspPlannerParameters:
     object_mesh: str = parameter(
         '', 'Path of the object mesh (centre of mass, size); accepted and stored, not yet '
         'loaded.')
+    position_std: float = parameter(
+        0.002, 'Noise model: standard deviation [m] of each contact position, per axis '
+        '(robust metrics and bandit priors).', bounds=(0.0, 1.0))
+    normal_std: float = parameter(
+        0.05, 'Noise model: standard deviation [rad] of each contact normal along each of its '
+        'tangents.', bounds=(0.0, 3.2))
+    friction_std: float = parameter(
+        0.1, 'Noise model: standard deviation of each friction coefficient (clipped at 0).',
+        bounds=(0.0, 10.0))
+    pose_translation_std: float = parameter(
+        0.0, 'Noise model: standard deviation [m] of one translation of all contacts per '
+        'sample, per axis.', bounds=(0.0, 1.0))
+    pose_rotation_std: float = parameter(
+        0.0, 'Noise model: standard deviation [rad] of one rotation vector of all contacts '
+        'about the centre of mass per sample, per axis.', bounds=(0.0, 3.2))
+    robust_samples: int = parameter(
+        20, 'Samples of the noise model per grasp for the robust metrics and bandit priors; '
+        'about 5 to 10 ms each for three fingers.', bounds=(1, 100000))
+    robust_pool: int = parameter(
+        5, 'Nominal grasps (best by epsilon) evaluated under the noise model; at most this '
+        'many are published with a robust metric or the bandit.', bounds=(1, 1000))
+    bandit_enabled: bool = parameter(
+        False, 'Publish first the grasp a Thompson-sampling bandit chooses, and learn from '
+        'outcomes on ~/grasp_outcome.')
+    bandit_state_file: str = parameter(
+        '', 'JSON file of the bandit evidence for this object, loaded at start and rewritten '
+        'atomically on each outcome; empty = no persistence.', read_only=True)
+    bandit_prior_strength: float = parameter(
+        10.0, 'Outcomes the noise-model prior P(force closure) of a grasp is worth in the '
+        'bandit (0 = uniform priors).', bounds=(0.0, 1.0e6))
 
 
 def _specs() -> tuple[ParameterSpec, ...]:

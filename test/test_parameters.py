@@ -28,6 +28,11 @@ DESIGN_PARAMETERS = (
     'torsional_friction', 'cone_edges', 'torque_scale', 'quality_metric', 'force_objective',
     'max_normal_force', 'object_mass', 'max_candidates', 'max_grasps', 'sync_slop',
     'max_input_age', 'planning_timeout', 'object_mesh')
+#: The noise model, robust evaluation and bandit parameters (docs/robust.md), after those.
+ROBUST_PARAMETERS = (
+    'position_std', 'normal_std', 'friction_std', 'pose_translation_std', 'pose_rotation_std',
+    'robust_samples', 'robust_pool', 'bandit_enabled', 'bandit_state_file',
+    'bandit_prior_strength')
 
 
 def load_section(path):
@@ -38,8 +43,9 @@ def load_section(path):
 
 
 def test_the_table_declares_exactly_the_design_parameters():
-    assert PARAMETER_NAMES == DESIGN_PARAMETERS
-    assert tuple(f.name for f in fields(GraspPlannerParameters)) == DESIGN_PARAMETERS
+    assert PARAMETER_NAMES == DESIGN_PARAMETERS + ROBUST_PARAMETERS
+    assert tuple(f.name for f in fields(GraspPlannerParameters)) == (DESIGN_PARAMETERS
+                                                                     + ROBUST_PARAMETERS)
 
 
 def test_defaults_of_the_issue():
@@ -119,7 +125,7 @@ def test_updated_keeps_the_other_values_and_the_original():
 
 def test_descriptors_carry_ranges_read_only_and_constraints():
     table = parameters.descriptors()
-    assert list(table) == list(DESIGN_PARAMETERS)
+    assert list(table) == list(DESIGN_PARAMETERS + ROBUST_PARAMETERS)
     fingers = table['fingers']
     assert fingers.integer_range[0].from_value == 1
     assert fingers.integer_range[0].to_value == 8
@@ -153,7 +159,7 @@ def test_default_config_is_the_generated_yaml():
 
 def test_default_config_keys_and_values_equal_the_table():
     section = load_section(CONFIG / 'grasp_planner.yaml')
-    assert list(section) == list(DESIGN_PARAMETERS)
+    assert list(section) == list(DESIGN_PARAMETERS + ROBUST_PARAMETERS)
     assert section == {spec.name: spec.default for spec in PARAMETERS}
 
 
