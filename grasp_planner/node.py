@@ -34,10 +34,11 @@ from rclpy.qos import (
 )
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Bool, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from grasp_planner.bandit import BanditStateError
 from grasp_planner.parameters import (
     descriptors,
     from_values,
@@ -66,6 +67,10 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+#: ~/grasp_outcome: reliable, a few deep, so that no outcome of an executed grasp is lost.
+OUTCOME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 #: Period of /diagnostics [s].
 DIAGNOSTICS_PERIOD = 1.0
 #: Identity transform: keeps an external wrench in the frame it came in (the planner rotates a
@@ -94,6 +99,9 @@ class GraspPlannerNode(Node):
     ------
     InvalidParameterError
         when the initial parameters (overrides, params files) break a rule of the table.
+    BanditStateError
+        when bandit_enabled is set and bandit_state_file is corrupt or foreign (it is never
+        replaced silently).
 
     """
 
@@ -114,6 +122,12 @@ class GraspPlannerNode(Node):
         self._last_result: Optional[PlanResult] = None
         self._pending_world_candidates: Optional[int] = None
         self._planner = GraspPlanner(self._params)
+        if self._params.bandit_enabled:
+            try:
+                self._planner.bandit()
+            except BanditStateError:
+                self.destroy_node()
+                raise
         self._sync: msg_adapters.ApproximateSync[Transform, Any] = msg_adapters.ApproximateSync(
             msg_adapters.seconds_to_ns(self._params.sync_slop))
 
@@ -133,6 +147,7 @@ class GraspPlannerNode(Node):
                                  self._on_candidate_cloud, INPUT_QOS)
         self.create_subscription(WrenchStamped, '~/external_wrench', self._on_external_wrench,
                                  INPUT_QOS)
+        self.create_subscription(Bool, '~/grasp_outcome', self._on_grasp_outcome, OUTCOME_QOS)
         # Its own group: on a MultiThreadedExecutor the service waits for the worker while
         # subscriptions and parameter services keep running.
         self.create_service(Trigger, '~/plan', self._on_plan,
@@ -203,6 +218,18 @@ class GraspPlannerNode(Node):
             self._planner.set_external_wrench(wrench, msg_adapters.stamp_to_ns(msg.header.stamp),
                                               msg.header.frame_id == p.world_frame)
             self._worker.request(PlanKind.REOPTIMIZE)
+
+    def _on_grasp_outcome(self, msg: Bool) -> None:
+        try:
+            status = self._planner.record_outcome(bool(msg.data))
+        except BanditStateError as error:
+            self.problems.count('bandit_state_write')
+            self.get_logger().error(f'grasp outcome kept in memory only: {error}')
+            status = 'recorded'
+        if status == 'recorded':
+            self._worker.request(PlanKind.PLAN)  # the bandit chooses anew
+        else:
+            self.rejections.count(f'grasp_outcome_{status}')
 
     def _on_plan(self, request: Trigger.Request,
                  response: Trigger.Response) -> Trigger.Response:

@@ -24,8 +24,9 @@ import enum
 import logging
 import threading
 import time
-from typing import Callable, Generic, Optional, Sequence, TypeVar
+from typing import Any, Callable, Generic, Optional, Sequence, TypeVar, Union
 
+from grasp_planner.bandit import BanditSession, GraspBandit
 from grasp_planner.core import (
     Contact,
     ForceOptimizer,
@@ -37,6 +38,12 @@ from grasp_planner.core import (
 )
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.frames import grasp_frame
+from grasp_planner.core.robust import (
+    ROBUST_METRICS,
+    robust_rerank,
+    RobustRankedGrasp,
+    Uncertainty,
+)
 from grasp_planner.parameters import GraspPlannerParameters
 import numpy as np
 
@@ -44,9 +51,18 @@ import numpy as np
 STANDARD_GRAVITY = 9.80665
 #: Columns of ``~/grasp_scores`` after the five of DESIGN.md section 4.
 EXTRA_SCORE_COLUMNS = ('force_feasible',)
+#: Columns of ``~/grasp_scores`` after those, when the grasps were evaluated under the noise
+#: model (a robust quality_metric or the bandit): P(force closure) and its 95% Wilson interval.
+ROBUST_SCORE_COLUMNS = ('p_force_closure', 'p_low', 'p_high')
+#: Parameters of the noise model and of the robust evaluation (docs/robust.md).
+ROBUST_PARAMETERS = ('position_std', 'normal_std', 'friction_std', 'pose_translation_std',
+                     'pose_rotation_std', 'robust_samples', 'robust_pool', 'bandit_enabled')
 #: Parameters the ranking depends on; a change of any other one keeps the cached ranking.
 RANKING_PARAMETERS = ('fingers', 'contact_model', 'friction_coefficient', 'torsional_friction',
-                      'cone_edges', 'torque_scale', 'quality_metric', 'max_grasps')
+                      'cone_edges', 'torque_scale', 'quality_metric',
+                      'max_grasps') + ROBUST_PARAMETERS
+#: Seed of the noise-model samples: the same inputs always give the same ranking.
+ROBUST_SEED = 0
 #: Parameters the force optimizers depend on (besides the grasps).
 FORCE_PARAMETERS = ('force_objective', 'max_normal_force')
 
@@ -131,13 +147,15 @@ class PlannedGrasp:
     """
     One ranked grasp with its frame and contact forces.
 
-    ranked : the core's RankedGrasp (contact_indices, grasp in the object frame, quality, score)
+    ranked : the core's RankedGrasp (contact_indices, grasp in the object frame, quality, score),
+        or a RobustRankedGrasp (the same fields and ``.robust``) when evaluated under the noise
+        model
     frame_rotation : (3, 3) float, grasp frame axes in the object frame (core.frames)
     frame_origin : (3,) float [m], grasp frame origin in the object frame
     force : ForceSolution of this grasp against the plan's wrench
     """
 
-    ranked: RankedGrasp
+    ranked: Union[RankedGrasp, RobustRankedGrasp]
     frame_rotation: FloatArray
     frame_origin: FloatArray
     force: ForceSolution
@@ -195,8 +213,14 @@ class PlanResult:
 
     def score_extra_columns(self) -> dict[str, FloatArray]:
         """Columns of ``~/grasp_scores`` after the standard five, name -> (rows,) float."""
-        return {'force_feasible': np.array([1.0 if g.force_feasible else 0.0
-                                            for g in self.grasps])}
+        columns = {'force_feasible': np.array([1.0 if g.force_feasible else 0.0
+                                               for g in self.grasps])}
+        robust = [getattr(g.ranked, 'robust', None) for g in self.grasps]
+        if robust and all(r is not None for r in robust):
+            columns['p_force_closure'] = np.array([r.p_force_closure for r in robust])
+            columns['p_low'] = np.array([r.p_interval[0] for r in robust])
+            columns['p_high'] = np.array([r.p_interval[1] for r in robust])
+        return columns
 
     def max_contact_forces(self) -> FloatArray:
         """(rows,) float [N], the largest contact force of each grasp (0 when infeasible)."""
@@ -249,6 +273,17 @@ def contacts_with_parameters(contacts: Sequence[Contact],
                  for c in contacts)
 
 
+def uncertainty_of(params: GraspPlannerParameters) -> Uncertainty:
+    """Return the noise model of the parameters."""
+    return Uncertainty(params.position_std, params.normal_std, params.friction_std,
+                       params.pose_translation_std, params.pose_rotation_std)
+
+
+def evaluates_robustness(params: GraspPlannerParameters) -> bool:
+    """Return True when the grasps are evaluated under the noise model."""
+    return params.quality_metric in ROBUST_METRICS or params.bandit_enabled
+
+
 def _subset(params: GraspPlannerParameters, names: Sequence[str]) -> tuple[object, ...]:
     return tuple(getattr(params, name) for name in names)
 
@@ -260,7 +295,7 @@ class _Ranking:
     candidates: CandidateSet
     ranking_key: tuple[object, ...]
     force_key: tuple[object, ...]
-    grasps: tuple[RankedGrasp, ...]
+    grasps: tuple[Union[RankedGrasp, RobustRankedGrasp], ...]
     frames: tuple[tuple[FloatArray, FloatArray], ...]
     optimizers: tuple[ForceOptimizer, ...]
     torque_scale: float
@@ -275,6 +310,7 @@ class GraspPlanner:
     params : the parameter snapshot
     center_of_mass : (3,) float [m] in the object frame; the object-frame origin by default
         (a mesh gives another one in a later version)
+    bandit_seed : seed of the bandit's Thompson draws; None draws one from the OS
 
     Setters and :meth:`plan` may be called from different threads: inputs are guarded by a
     lock and planning is serialized (the force optimizers belong to the planning thread).
@@ -282,7 +318,8 @@ class GraspPlanner:
     """
 
     def __init__(self, params: GraspPlannerParameters,
-                 center_of_mass: Optional[ArrayLike] = None) -> None:
+                 center_of_mass: Optional[ArrayLike] = None,
+                 bandit_seed: Optional[int] = None) -> None:
         self._lock = threading.Lock()
         self._plan_lock = threading.RLock()
         self._params = params
@@ -294,6 +331,9 @@ class GraspPlanner:
         self._ranking: Optional[_Ranking] = None
         self._last: Optional[PlanResult] = None
         self._last_inputs: tuple[object, ...] = ()
+        self._best_index = 0
+        self._bandit_seed = bandit_seed
+        self._bandit: Optional[BanditSession] = None
 
     @property
     def params(self) -> GraspPlannerParameters:
@@ -304,6 +344,44 @@ class GraspPlanner:
     def center_of_mass(self) -> FloatArray:
         """(3,) float [m], centre of mass in the object frame."""
         return self._center_of_mass
+
+    def bandit(self) -> BanditSession:
+        """
+        Return the bandit session, opening it (and loading bandit_state_file) on first use.
+
+        Raises
+        ------
+        BanditStateError
+            when bandit_state_file exists but is corrupt or foreign.
+
+        """
+        with self._lock:
+            params = self._params
+            if self._bandit is None:
+                bandit = GraspBandit(prior_strength=params.bandit_prior_strength,
+                                     state_file=params.bandit_state_file or None)
+                self._bandit = BanditSession(bandit, np.random.default_rng(self._bandit_seed))
+            self._bandit.bandit.prior_strength = params.bandit_prior_strength
+            return self._bandit
+
+    def record_outcome(self, success: bool) -> str:
+        """
+        Apply a grasp outcome to the bandit's committed choice (the published best grasp).
+
+        Returns
+        -------
+        'recorded', or why it was ignored: 'bandit_disabled', 'no_pending_grasp' (no grasp
+        published since the last outcome)
+
+        Raises
+        ------
+        BanditStateError
+            when the state file cannot be written (the outcome is kept in memory).
+
+        """
+        if not self._params.bandit_enabled:
+            return 'bandit_disabled'
+        return 'recorded' if self.bandit().report(success) is not None else 'no_pending_grasp'
 
     def set_parameters(self, params: GraspPlannerParameters) -> None:
         """Replace the parameter snapshot (already validated); the next plan uses it."""
@@ -398,7 +476,7 @@ class GraspPlanner:
                 return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose)
             applied = -external_wrench_in_object_frame(params, pose, external)
             try:
-                solution = ranking.optimizers[0].solve(applied)
+                solution = ranking.optimizers[self._best_index].solve(applied)
             except GraspPlannerError as error:
                 return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
                                          f'force optimization failed: {error}')
@@ -453,17 +531,36 @@ class GraspPlanner:
         contacts = contacts_with_parameters(candidates.contacts, params)
         scale = (params.torque_scale if params.torque_scale > 0.0
                  else automatic_torque_scale(contacts, self._center_of_mass))
+        robust = evaluates_robustness(params)
+        nominal_metric = 'epsilon' if params.quality_metric in ROBUST_METRICS \
+            else params.quality_metric
         if len(contacts) < params.fingers:
-            grasps: tuple[RankedGrasp, ...] = ()
+            grasps: tuple[Union[RankedGrasp, RobustRankedGrasp], ...] = ()
         else:
             grasps = tuple(rank_grasps(contacts, fingers=params.fingers,
                                        center_of_mass=self._center_of_mass,
                                        torque_scale=scale, cone_edges=params.cone_edges,
-                                       metric=params.quality_metric,
-                                       max_grasps=params.max_grasps))
+                                       metric=nominal_metric,
+                                       max_grasps=params.robust_pool if robust
+                                       else params.max_grasps))
+        if robust and grasps:
+            grasps = self._robust(params, grasps)
         frames = tuple(grasp_frame(g.grasp) for g in grasps)
         return _Ranking(candidates, ranking_key, force_key, grasps, frames,
                         self._optimizers(params, grasps), scale)
+
+    @staticmethod
+    def _robust(params: GraspPlannerParameters,
+                grasps: Sequence[Any]) -> tuple[RobustRankedGrasp, ...]:
+        """Evaluate the pool under the noise model; re-rank it for a robust metric."""
+        metric = params.quality_metric if params.quality_metric in ROBUST_METRICS \
+            else 'p_force_closure'
+        reranked = robust_rerank(grasps, uncertainty_of(params), params.robust_samples,
+                                 ROBUST_SEED, metric, params.cone_edges)
+        if params.quality_metric not in ROBUST_METRICS:  # the bandit's priors only
+            nominal = [g.contact_indices for g in grasps]
+            reranked.sort(key=lambda g: nominal.index(g.contact_indices))
+        return tuple(reranked[:params.max_grasps])
 
     @staticmethod
     def _optimizers(params: GraspPlannerParameters,
@@ -499,10 +596,18 @@ class GraspPlanner:
             return self._not_planned(PlanStatus.TIMEOUT, 'planning_timeout', start, pose,
                                      f'planning took {elapsed:.3g} s, more than '
                                      f'planning_timeout {params.planning_timeout:g} s')
+        order = list(range(len(ranking.grasps)))
+        if params.bandit_enabled and ranking.grasps:
+            try:
+                chosen = self.bandit().choose(ranking.grasps)  # type: ignore[arg-type]
+            except GraspPlannerError as error:
+                return self._not_planned(PlanStatus.FAILED, 'bandit_error', start, pose,
+                                         f'bandit failed: {error}')
+            order = [chosen] + [i for i in order if i != chosen]
         self._ranking = ranking
-        grasps = tuple(PlannedGrasp(ranked, frame[0], frame[1], solution)
-                       for ranked, frame, solution in zip(ranking.grasps, ranking.frames,
-                                                          solutions))
+        self._best_index = order[0] if order else 0
+        grasps = tuple(PlannedGrasp(ranking.grasps[i], ranking.frames[i][0],
+                                    ranking.frames[i][1], solutions[i]) for i in order)
         message = (self._message(grasps[0], len(grasps)) if grasps else
                    f'no force-closure grasp of {params.fingers} among '
                    f'{len(candidates.contacts)} candidates')
