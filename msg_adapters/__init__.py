@@ -26,6 +26,7 @@ from msg_adapters.frames import (
     to_object_frame,
 )
 from msg_adapters.markers import cone_triangles, grasp_markers, MARKER_NAMESPACES, rank_color
+from msg_adapters.mesh import arrays_to_mesh, mesh_to_arrays
 from msg_adapters.outputs import (
     contact_wrenches_to_multiarray,
     force_solution_to_wrenches,
@@ -78,6 +79,7 @@ __all__ = [
     'WRENCH_COLUMNS',
     'WRENCH_ROW_LABEL',
     'arrays_to_cloud',
+    'arrays_to_mesh',
     'as_transform',
     'check_contact_parameters',
     'cloud_to_arrays',
@@ -94,6 +96,7 @@ __all__ = [
     'grasp_markers',
     'matrix_to_quaternion',
     'max_contact_force',
+    'mesh_to_arrays',
     'multiarray_to_contact_wrenches',
     'multiarray_to_scores',
     'multiarray_to_table',

@@ -30,12 +30,14 @@ NON_UNIT_NORMAL = 'non_unit_normal'
 INVALID_CONTACT = 'invalid_contact'
 #: A Float64MultiArray whose layout does not match the expected table.
 BAD_LAYOUT = 'bad_layout'
+#: A shape_msgs/Mesh without triangles or with vertex indices out of range.
+INVALID_MESH = 'invalid_mesh'
 
 #: The reason codes msg_adapters itself raises.
 REASON_CODES = frozenset({
     NON_FINITE, BAD_QUATERNION, UNKNOWN_FRAME, NO_OBJECT_POSE, TOO_MANY_POINTS,
     CLOUD_MISSING_FIELD, CLOUD_FIELD_TYPE, CLOUD_BAD_LAYOUT, CLOUD_TRUNCATED, ZERO_NORMAL,
-    NON_UNIT_NORMAL, INVALID_CONTACT, BAD_LAYOUT,
+    NON_UNIT_NORMAL, INVALID_CONTACT, BAD_LAYOUT, INVALID_MESH,
 })
 
 _SNAKE_CASE = re.compile(r'^[a-z][a-z0-9_]*$')

@@ -868,3 +868,36 @@ def test_outputs_accept_real_core_results():
         [best], [ma.max_contact_force(solution)]))
     assert scores.force_closure[0] == bool(quality.force_closure)
     assert scores.max_contact_force[0] == pytest.approx(ma.max_contact_force(solution))
+
+
+# --- shape_msgs/Mesh -----------------------------------------------------------------------
+
+def unit_cube():
+    """Return the vertices and outward-wound triangles of a unit cube at the origin."""
+    vertices = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    faces = [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+             [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+    return vertices, np.array(faces)
+
+
+def test_mesh_round_trip_and_rejections():
+    vertices, faces = unit_cube()
+    msg = ma.arrays_to_mesh(vertices, faces)
+    parsed_vertices, parsed_faces = ma.mesh_to_arrays(msg)
+    np.testing.assert_array_equal(parsed_vertices, vertices)
+    np.testing.assert_array_equal(parsed_faces, faces)
+    with pytest.raises(ma.RejectedInput) as caught:
+        ma.mesh_to_arrays(msg, max_faces=11)
+    assert reason(caught) == 'too_many_points'
+    with pytest.raises(ma.RejectedInput) as caught:
+        ma.mesh_to_arrays(ma.arrays_to_mesh(vertices, np.zeros((0, 3), int)))
+    assert reason(caught) == 'invalid_mesh'
+    msg.triangles[3].vertex_indices = [0, 1, 8]
+    with pytest.raises(ma.RejectedInput) as caught:
+        ma.mesh_to_arrays(msg)
+    assert reason(caught) == 'invalid_mesh' and '[0, 7]' in caught.value.message
+    msg = ma.arrays_to_mesh(vertices, faces)
+    msg.vertices[2].y = float('nan')
+    with pytest.raises(ma.RejectedInput) as caught:
+        ma.mesh_to_arrays(msg)
+    assert reason(caught) == 'non_finite'
