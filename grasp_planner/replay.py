@@ -23,6 +23,7 @@ import importlib
 import json
 import math
 import re
+import shutil
 import statistics
 import sys
 import threading
@@ -282,6 +283,7 @@ class _HostedNode:
     def __init__(self, options: ReplayOptions) -> None:
         import rclpy
         from rclpy.context import Context
+        from rclpy.exceptions import ParameterException
         from rclpy.executors import SingleThreadedExecutor
 
         self.context = Context()
@@ -289,7 +291,11 @@ class _HostedNode:
         if options.params_file:
             args += ['--params-file', options.params_file]
         args += ['-p', 'use_sim_time:=true']
-        rclpy.init(args=args, context=self.context)
+        try:
+            rclpy.init(args=args, context=self.context)
+        except Exception as error:  # rcl's RCLError for a params file it cannot parse
+            text = ' '.join(str(error).split(', at ')[0].split())
+            raise UsageError(f'--params-file {options.params_file}: {text}') from None
         try:
             if options.node_factory is not None:
                 self.node = options.node_factory(self.context)
@@ -298,8 +304,11 @@ class _HostedNode:
                 self.node = GraspPlannerNode(context=self.context)
         except Exception as error:
             rclpy.try_shutdown(context=self.context)
-            raise ReplayFailed(f'the grasp planner node did not start: '
-                               f'{" ".join(str(error).split())}') from None
+            text = ' '.join(str(error).split())
+            if isinstance(error, (ValueError, ParameterException)):
+                raise UsageError(f'the grasp planner node refused its parameters: '
+                                 f'{text}') from None
+            raise ReplayFailed(f'the grasp planner node did not start: {text}') from None
         # One thread runs every callback, so a status reply is never interleaved with an
         # input callback or the diagnostics timer (docs/replay.md, the handshake).
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -373,6 +382,7 @@ class Replayer:
         self._status_client: Any = None
         self._lock = threading.Lock()
         self._received: dict[str, int] = {}
+        self._baseline: dict[str, Any] = {}
         self._sim_now_ns = self.bag.start_ns
         self._last_output_wall = 0.0
         self._cycle_stamp: Optional[int] = None
@@ -547,6 +557,13 @@ class Replayer:
             time.sleep(0.5)  # the node's side of the matching cannot be seen from here
         if self._status_client.wait_for_service(timeout_sec=2.0 if self.options.fast else 0.5):
             self.result.handshake = f'{self.node_name}/{STATUS_SERVICE} counters'
+            # A running node (--no-node) has counted earlier traffic: count from here.
+            self._baseline = self._status(self.options.timeout) or {}
+            heard = sum(int(v) for v in self._baseline.get('received', {}).values())
+            if heard:
+                _warn(self.err, f'{self.node_name} has received {heard} inputs before this '
+                                f'replay: its state carries over (restart it for outputs '
+                                f'that match a fresh node)')
         elif self.options.fast:
             self.result.handshake = ('settle: no status service, so each input waits until '
                                      'the outputs are quiet (NOT deterministic)')
@@ -636,13 +653,17 @@ class Replayer:
                                f'docs/replay.md') from None
         return status if isinstance(status, dict) else None
 
+    def _count(self, status: dict[str, Any], kind: str, name: str) -> int:
+        """Return a counter of a status reply, less its value when the replay began."""
+        before = self._baseline.get(kind, {}).get(name, 0)
+        return int(status.get(kind, {}).get(name, 0)) - int(before)
+
     def _caught_up(self, status: dict[str, Any]) -> bool:
-        published = status.get('published', {})
         base = self.node_name.rstrip('/')
         with self._lock:
-            for name, count in published.items():
+            for name in status.get('published', {}):
                 topic = DIAGNOSTICS_TOPIC if name == 'diagnostics' else f'{base}/{name}'
-                if self._received.get(topic, 0) < int(count):
+                if self._received.get(topic, 0) < self._count(status, 'published', name):
                     return False
         return True
 
@@ -679,7 +700,8 @@ class Replayer:
                     self._publish_clock(clock_ns)  # /clock is best effort for the node
                 if expected is not None:
                     name, count = expected
-                    if int(status.get('received', {}).get(name, count)) < count:
+                    if name in status.get('received', {}) \
+                            and self._count(status, 'received', name) < count:
                         ready = False
                 if ready:
                     return
@@ -776,8 +798,8 @@ class Replayer:
             self.result.outputs = dict(self._received)
         return self.result
 
-    def close(self) -> None:
-        """Stop the nodes and contexts, finish the output bag, close the input bag."""
+    def close(self, discard: bool = False) -> None:
+        """Stop the nodes and contexts, finish (or with discard, remove) the output bag."""
         import rclpy
         if self._hosted is not None:
             try:
@@ -793,14 +815,17 @@ class Replayer:
             self._executor = None
         if self._output is not None:
             self._output.close()
+            if discard:
+                shutil.rmtree(self._output.path, ignore_errors=True)
             self._output = None
         self.bag.close()
 
     def __enter__(self) -> 'Replayer':
         return self
 
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
+    def __exit__(self, kind: Any, *exc_info: object) -> None:
+        # A replay that failed leaves no output bag behind: a partial one would mislead.
+        self.close(discard=kind is not None and issubclass(kind, Exception))
 
 
 def replay(options: ReplayOptions, err: TextIO = sys.stderr) -> ReplayResult:
@@ -1107,6 +1132,19 @@ def _run_compare(golden: str, output: str, options: CompareOptions, out: TextIO)
     return EXIT_OK
 
 
+def _check_params_file(path: str) -> None:
+    """Fail early, in one line, for a params file that is missing or not YAML."""
+    from ruamel.yaml import YAML
+    try:
+        with open(path) as stream:
+            YAML(typ='safe').load(stream)
+    except OSError as error:
+        raise UsageError(f'--params-file {path}: {error.strerror}') from None
+    except Exception as error:  # ruamel's YAMLError and friends
+        text = ' '.join(str(error).split())
+        raise UsageError(f'--params-file {path}: not valid YAML: {text[:200]}') from None
+
+
 def _parse(parser: argparse.ArgumentParser, argv: Sequence[str]) -> argparse.Namespace:
     try:
         return parser.parse_args(list(argv))
@@ -1138,11 +1176,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             timeout=args.timeout, startup_timeout=args.startup_timeout,
             log_level=args.log_level)
         if options.params_file and not options.no_node:
-            try:
-                open(options.params_file).close()
-            except OSError as error:
-                raise UsageError(f'--params-file {options.params_file}: '
-                                 f'{error.strerror}') from None
+            _check_params_file(options.params_file)
         result = replay(options, err=err)
         print(format_summary(result), file=out, flush=True)
         if compare is not None:

@@ -26,8 +26,8 @@ wrench (reliable, transient local, depth 1, as a latched topic) at 0.25 s and 1.
 
 Usage (from the repository root, in an environment with rclpy and rosbags)::
 
-    python test/bags/make_fixtures.py              # rewrite the input bags
-    python test/bags/make_fixtures.py --goldens    # and regenerate the goldens
+    python test/bags/make_fixtures.py              # rewrite the input bags and params file
+    python test/bags/make_fixtures.py --goldens    # regenerate the golden from them
 
 Regenerate the goldens only when a change of the planner's output is intended, and say so in
 the commit: ``git diff --stat test/bags/golden`` shows which outputs moved, and
@@ -310,7 +310,9 @@ def write_rate_bag(path: Path, duration: float = 3.0, rate: float = 30.0,
 
 
 PARAMS_YAML = f"""\
-# Node parameters of every replay of the fixture bags (test/bags/make_fixtures.py).
+# Node parameters of every replay of the fixture bags, written by test/bags/make_fixtures.py.
+# Pinned, so that a change of a default does not move the golden outputs unannounced;
+# planning_timeout is generous, so that a slow or busy machine never discards a plan.
 grasp_planner:
   ros__parameters:
     world_frame: {WORLD_FRAME}
@@ -318,10 +320,19 @@ grasp_planner:
     fingers: 3
     contact_model: hard_finger
     friction_coefficient: 0.5
+    torsional_friction: 0.0
     cone_edges: 8
+    torque_scale: 0.0
     quality_metric: epsilon
     force_objective: min_max_force
+    max_normal_force: 0.0
+    object_mass: 0.5
+    max_candidates: 64
     max_grasps: 3
+    sync_slop: 0.1
+    max_input_age: 1.0
+    planning_timeout: 60.0
+    bandit_enabled: false
 """
 
 
@@ -355,17 +366,21 @@ def write_goldens() -> int:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Write the fixtures (and, with --goldens, the goldens); return an exit status."""
     parser = argparse.ArgumentParser(
-        description='Write the replay fixture bags in test/bags/ and, with --goldens, their '
-                    'golden output bags (see the docstring at the top of this file).')
+        description='Write the replay fixture bags and params file in test/bags/ or, with '
+                    '--goldens, the golden output bag (see the docstring at the top of this '
+                    'file).')
     parser.add_argument('--goldens', action='store_true',
-                        help='also regenerate test/bags/golden/* by replaying each fixture '
-                             'with --as-fast-as-possible (only for an intended change)')
+                        help='regenerate test/bags/golden/scenario by replaying the fixtures '
+                             'with --as-fast-as-possible (only for an intended change of the '
+                             'outputs); the input bags are left as they are')
     args = parser.parse_args(argv)
+    if args.goldens:
+        return write_goldens()
     PARAMS_FILE.write_text(PARAMS_YAML)
     for fixture in FIXTURES:
         write_fixture(fixture)
         print(f'wrote {fixture.path.relative_to(HERE.parent.parent)}')
-    return write_goldens() if args.goldens else 0
+    return 0
 
 
 if __name__ == '__main__':
