@@ -1,0 +1,140 @@
+"""
+Benchmark of robust grasp evaluation: samples per second of ``robust_quality``.
+
+For a few grasps and noise levels (from nearly always in closure to about half), the table
+gives the samples evaluated per second by ``robust_quality`` and by the plain loop it must
+equal (``evaluate_grasp`` on every perturbed grasp of ``perturbed_grasps``), and the time of
+drawing the perturbed grasps alone. Medians over repeats, one process, one thread.
+
+Run it through ``make bench`` (bench/run.py) or alone: ``python -m bench.bench_robust``.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Callable
+
+from grasp_planner.core import Contact, evaluate_grasp, Grasp
+from grasp_planner.core.robust import perturbed_grasps, robust_quality, Uncertainty
+import numpy as np
+
+
+def tripod(friction: float) -> Grasp:
+    """
+    Return three hard fingers 120 degrees apart on a 5 cm circle, torque scale 1 / 5 cm.
+
+    Parameters
+    ----------
+    friction : float
+        Coulomb coefficient of every contact.
+
+    Returns
+    -------
+    Grasp
+        The tripod.
+
+    """
+    contacts = []
+    for angle in 2.0 * np.pi * np.arange(3) / 3.0:
+        outward = np.array([np.cos(angle), np.sin(angle), 0.0])
+        contacts.append(Contact(0.05 * outward, -outward, friction, tangent=[0.0, 0.0, 1.0]))
+    return Grasp(contacts, torque_scale=20.0)
+
+
+def planar_pair(friction: float) -> Grasp:
+    """
+    Return two planar hard fingers 6 cm apart facing each other.
+
+    Parameters
+    ----------
+    friction : float
+        Coulomb coefficient of both contacts.
+
+    Returns
+    -------
+    Grasp
+        The planar pair.
+
+    """
+    return Grasp([Contact([0.03, 0.0], [-1.0, 0.0], friction),
+                  Contact([-0.03, 0.0], [1.0, 0.0], friction)], torque_scale=1.0 / 0.03)
+
+
+CASES = (
+    ('tripod, mu 0.8, mild noise', tripod(0.8), Uncertainty(0.002, 0.1, 0.05, 0.002, 0.05)),
+    ('tripod, mu 0.5, strong noise', tripod(0.5), Uncertainty(0.005, 0.35, 0.3, 0.005, 0.1)),
+    ('planar pair, mu 0.5, strong noise', planar_pair(0.5),
+     Uncertainty(0.002, 0.3, 0.3, 0.002, 0.1)),
+)
+
+
+def median_seconds(function: Callable[[], object], repeats: int) -> float:
+    """
+    Return the median wall time of a call.
+
+    Parameters
+    ----------
+    function : callable
+        The call to time.
+    repeats : int
+        Number of timed calls.
+
+    Returns
+    -------
+    float
+        Median time [s].
+
+    """
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def run(quick: bool = False) -> str:
+    """
+    Run the benchmark and return its markdown section.
+
+    Parameters
+    ----------
+    quick : bool
+        Few samples and repeats: checks that the script runs, not a measurement.
+
+    Returns
+    -------
+    str
+        A markdown section starting with a level-2 heading.
+
+    """
+    samples, repeats = (20, 1) if quick else (200, 3)
+    lines = [
+        '## Robust evaluation (P(force closure) by sampling)',
+        '',
+        f'`robust_quality(grasp, uncertainty, samples={samples}, cone_edges=8)`; '
+        f'median of {repeats}. The loop is `evaluate_grasp` on each grasp of '
+        '`perturbed_grasps` (the same answers); "draw" is `perturbed_grasps` alone. '
+        'Command: `python -m bench.bench_robust` (or `make bench`).',
+        '',
+        '| grasp and noise | P(force closure) | robust_quality [samples/s] | '
+        'plain loop [samples/s] | draw [samples/s] |',
+        '|---|---|---|---|---|',
+    ]
+    for name, grasp, uncertainty in CASES:
+        result = robust_quality(grasp, uncertainty, samples, seed=0)
+        fast = median_seconds(lambda: robust_quality(grasp, uncertainty, samples, 0), repeats)
+        loop = median_seconds(lambda: [evaluate_grasp(g) for g in
+                                       perturbed_grasps(grasp, uncertainty, samples, 0)],
+                              repeats)
+        draw = median_seconds(lambda: perturbed_grasps(grasp, uncertainty, samples, 0),
+                              repeats)
+        lines.append(f'| {name} | {result.p_force_closure:.2f} | {samples / fast:.0f} | '
+                     f'{samples / loop:.0f} | {samples / draw:.0f} |')
+    lines.append('')
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    print(run())
