@@ -2,9 +2,8 @@
 
 from typing import Union
 
-import numpy as np
-
 from grasp_planner.core import Contact, ContactModel, Grasp
+import numpy as np
 
 
 def antipodal_pair(friction: float = 0.5, half_width: float = 0.05,

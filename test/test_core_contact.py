@@ -3,9 +3,6 @@
 import math
 
 from grasp_factories import antipodal_pair, random_rotation, tripod
-import numpy as np
-import pytest
-
 from grasp_planner.core import (
     cone_edge_forces,
     Contact,
@@ -20,6 +17,8 @@ from grasp_planner.core import (
     wrench_basis,
 )
 from grasp_planner.core.wrench import contact_force_slices
+import numpy as np
+import pytest
 
 HARD = ContactModel.HARD_FINGER
 SOFT = ContactModel.SOFT_FINGER

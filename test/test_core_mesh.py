@@ -9,13 +9,6 @@ import dataclasses
 import math
 import warnings
 
-from hypothesis import given, settings
-from hypothesis import strategies as st
-import numpy as np
-import pytest
-from scipy.spatial.transform import Rotation
-import trimesh
-
 from grasp_planner.core.contact import ContactModel
 from grasp_planner.core.errors import InvalidInputError
 from grasp_planner.core.mesh import (
@@ -30,6 +23,12 @@ from grasp_planner.core.mesh import (
     sample_surface_contacts,
     sample_surface_points,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+import trimesh
 
 BOX_EXTENTS = (0.1, 0.2, 0.3)
 

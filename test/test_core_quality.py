@@ -14,15 +14,10 @@ from grasp_factories import (
     random_grasp,
     random_rotation,
     ring_candidates,
-    SEVEN_FRICTIONLESS_WEIGHTS,
     seven_frictionless,
+    SEVEN_FRICTIONLESS_WEIGHTS,
     tripod,
 )
-import numpy as np
-import pytest
-from scipy.optimize import linprog
-from scipy.spatial import QhullError
-
 from grasp_planner.core import (
     Contact,
     ContactModel,
@@ -32,13 +27,14 @@ from grasp_planner.core import (
     gws_epsilon,
     InvalidInputError,
     primitive_wrenches,
-    rank_grasps,
-    rank_grasps_exhaustive,
-    RankedGrasp,
-    SolverError,
 )
 from grasp_planner.core import quality as quality_module
+from grasp_planner.core import rank_grasps, rank_grasps_exhaustive, RankedGrasp, SolverError
 from grasp_planner.core.quality import evaluate_wrenches, QualityTolerances
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from scipy.spatial import QhullError
 
 FRICTIONLESS = ContactModel.FRICTIONLESS
 

@@ -11,10 +11,9 @@ import enum
 import math
 from typing import Iterable, Optional, Sequence, Union
 
-import numpy as np
-
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.errors import InvalidInputError
+import numpy as np
 
 #: Vectors shorter than this are treated as zero (normals, tangents).
 ZERO_LENGTH = 1e-12
@@ -77,12 +76,18 @@ class Contact:
 
     Parameters
     ----------
-    position : (3,) or (2,) float, contact point [m]
-    normal : same shape as position, direction INTO the object; normalized on entry
-    friction : Coulomb coefficient mu >= 0 (unused by a frictionless contact)
-    model : a :class:`ContactModel` or its string value
-    torsional_friction : gamma >= 0 [m], torsion limit |tau_n| <= gamma f_z (soft finger only)
-    tangent : optional (3,) first tangent t1, projected orthogonal to the normal; 3D only
+    position : (3,) or (2,) float
+        Contact point [m].
+    normal : (3,) or (2,) float
+        Direction INTO the object; normalized on entry.
+    friction
+        Coulomb coefficient mu >= 0 (unused by a frictionless contact).
+    model
+        A :class:`ContactModel` or its string value.
+    torsional_friction : float
+        Gamma >= 0 [m], the torsion limit |tau_n| <= gamma f_z (soft finger only).
+    tangent : (3,) float, optional
+        First tangent t1, projected orthogonal to the normal; 3D only.
 
     Raises
     ------
@@ -175,9 +180,12 @@ class Grasp:
 
     Parameters
     ----------
-    contacts : sequence of :class:`Contact`, all of the same dimension
-    center_of_mass : (dim,) float [m], defaults to the object-frame origin
-    torque_scale : lambda > 0 [1/m], multiplies torques in the quality metrics only
+    contacts : sequence of :class:`Contact`
+        All of the same dimension.
+    center_of_mass : (dim,) float [m]
+        Defaults to the object-frame origin.
+    torque_scale : float
+        Lambda > 0 [1/m], multiplies torques in the quality metrics only.
 
     """
 
@@ -262,13 +270,20 @@ def line_contact(end_a: ArrayLike, end_b: ArrayLike, normal: ArrayLike,
 
     Parameters
     ----------
-    end_a : (3,) or (2,) float, first end point of the contact segment [m]
-    end_b : (3,) or (2,) float, second end point [m]
-    normal : inward normal shared by the segment
-    friction : Coulomb coefficient of both contacts
-    model : contact model of both contacts
-    torsional_friction : gamma [m] of both contacts (soft finger)
-    tangent : optional first tangent of both contacts (3D)
+    end_a : (3,) or (2,) float
+        First end point of the contact segment [m].
+    end_b : (3,) or (2,) float
+        Second end point [m].
+    normal
+        Inward normal shared by the segment.
+    friction
+        Coulomb coefficient of both contacts.
+    model
+        Contact model of both contacts.
+    torsional_friction
+        Gamma [m] of both contacts (soft finger).
+    tangent
+        Optional first tangent of both contacts (3D).
 
     Raises
     ------
@@ -327,12 +342,18 @@ def patch_contact(vertices: ArrayLike, normal: ArrayLike, friction: float = 0.5,
 
     Parameters
     ----------
-    vertices : (p, 3) or (p, 2) float, points of the contact area [m], p >= 2
-    normal : inward normal shared by the patch
-    friction : Coulomb coefficient of every contact
-    model : contact model of every contact
-    torsional_friction : gamma [m] of every contact (soft finger)
-    tangent : optional first tangent of every contact (3D)
+    vertices : (p, 3) or (p, 2) float
+        Points of the contact area [m], p >= 2.
+    normal
+        Inward normal shared by the patch.
+    friction
+        Coulomb coefficient of every contact.
+    model
+        Contact model of every contact.
+    torsional_friction
+        Gamma [m] of every contact (soft finger).
+    tangent
+        Optional first tangent of every contact (3D).
 
     Raises
     ------

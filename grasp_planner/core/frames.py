@@ -33,11 +33,10 @@ object frame and then carried to the world with the object pose.
 
 from __future__ import annotations
 
-import numpy as np
-
 from grasp_planner.core._typing import FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.errors import InvalidInputError
+import numpy as np
 
 #: Relative tolerance (to the grasp's size) below which lengths, areas and singular values
 #: count as zero.

@@ -27,11 +27,10 @@ from pathlib import Path
 from typing import Any, Optional, TYPE_CHECKING, Union
 import warnings
 
-import numpy as np
-
 from grasp_planner.core._typing import ArrayLike, BoolArray, FloatArray, IntArray
 from grasp_planner.core.contact import Contact, ContactModel
 from grasp_planner.core.errors import InvalidInputError
+import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     import trimesh

@@ -39,10 +39,6 @@ from dataclasses import dataclass
 import math
 from typing import Optional
 
-import numpy as np
-from scipy.optimize import linprog
-from scipy.spatial import ConvexHull, QhullError
-
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.errors import InvalidInputError, SolverError
@@ -51,6 +47,9 @@ from grasp_planner.core.wrench import (
     contact_primitive_wrenches,
     primitive_wrenches,
 )
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
 
 
 @dataclass(frozen=True)

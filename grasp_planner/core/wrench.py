@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from typing import Optional, Sequence
 
-import numpy as np
-
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Contact, ContactModel, Grasp
 from grasp_planner.core.errors import InvalidInputError
+import numpy as np
 
 
 def check_cone_edges(cone_edges: int) -> int:
@@ -99,9 +98,12 @@ def primitive_wrenches(grasp: Grasp, cone_edges: int = 8,
 
     Parameters
     ----------
-    grasp : the grasp
-    cone_edges : m, edges per linearized cone (3D)
-    torque_scale : lambda [1/m]; defaults to ``grasp.torque_scale``
+    grasp
+        The grasp.
+    cone_edges : int
+        m, the edges per linearized cone (3D).
+    torque_scale
+        Lambda [1/m]; defaults to ``grasp.torque_scale``.
 
     Returns
     -------
