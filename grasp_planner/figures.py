@@ -1,8 +1,9 @@
 """
 Figures of planned grasps: the object with contacts, cones and forces; wrench-hull views.
 
-Matplotlib with the Agg backend only (no display needed). Inputs are core types and arrays,
-so the same functions serve the demo, the docs and notebooks.
+Matplotlib's object-oriented API: no pyplot, no global backend state, no display needed.
+Inputs are core types and arrays, so the same functions serve the demo, the docs and
+notebooks.
 """
 
 from __future__ import annotations
@@ -10,17 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional, Sequence
 
-import matplotlib
-
-matplotlib.use('Agg')
-
-import matplotlib.pyplot as plt  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-import numpy as np  # noqa: E402
-from scipy.spatial import ConvexHull, QhullError  # noqa: E402
-
-from grasp_planner.core import Grasp, primitive_wrenches  # noqa: E402
-from grasp_planner.core._typing import FloatArray, IntArray  # noqa: E402
+from grasp_planner.core import Grasp, primitive_wrenches
+from grasp_planner.core._typing import FloatArray, IntArray
+from matplotlib.figure import Figure
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 #: Colours for ranks 1, 2, 3, ... (colour-blind friendly, best first).
 RANK_COLOURS = ('#1b9e77', '#d95f02', '#7570b3', '#e7298a', '#66a61e')
@@ -51,43 +47,67 @@ def _cone_lines(position: FloatArray, normal: FloatArray, tangent: FloatArray,
 
 def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[Grasp],
                        path: Path, forces: Optional[FloatArray] = None,
-                       title: str = 'Best grasps', max_grasps: int = 3) -> Path:
+                       title: str = 'Best grasps', max_grasps: int = 3,
+                       candidates: Optional[FloatArray] = None) -> Path:
     """
-    Draw the object mesh with the best grasps' contacts, friction cones and forces.
+    Draw the object mesh with the best grasp's contacts, friction cones and forces.
+
+    The best grasp is drawn in full (contacts, exact friction cones opening away from the
+    surface, optimized force arrows); the next ones only by their contact points, so that
+    shared contacts stay readable.
 
     Parameters
     ----------
-    vertices : (V, 3) float, mesh vertices in the object frame [m]
-    faces : (F, 3) int, triangles
-    grasps : best first; the first `max_grasps` are drawn, coloured by rank
-    path : output PNG file
-    forces : optional (k, 3) float, optimized forces of the best grasp in the object frame [N],
-        drawn as arrows applied at its contacts
-    title : figure title
-    max_grasps : how many grasps to draw
+    vertices : (V, 3) float
+        Mesh vertices in the object frame [m].
+    faces : (F, 3) int
+        Triangles.
+    grasps : sequence of Grasp
+        Best first; the first `max_grasps` are drawn, coloured by rank.
+    path : Path
+        Output PNG file.
+    forces : (k, 3) float, optional
+        Optimized forces of the best grasp in the object frame [N], drawn as arrows pressing
+        on its contacts.
+    title : str
+        Figure title.
+    max_grasps : int
+        How many grasps to draw.
+    candidates : (N, 3) float, optional
+        All candidate contact points [m], drawn small.
 
     Returns
     -------
     The path written.
 
     """
-    fig = plt.figure(figsize=(7.5, 6.5), dpi=110)
+    fig = Figure(figsize=(7.5, 6.5), dpi=110)
     ax = fig.add_subplot(projection='3d')
-    mesh = Poly3DCollection(vertices[faces], facecolor='#c9d3dd', edgecolor='#9aa8b6',
-                            linewidths=0.15, alpha=0.35)
+    mesh = Poly3DCollection(vertices[faces], facecolor='#b8c4d0', edgecolor='none',
+                            alpha=0.45)
     ax.add_collection3d(mesh)
     size = float(np.ptp(vertices, axis=0).max())
     cone_length = 0.18 * size
-    for rank, grasp in enumerate(grasps[:max_grasps]):
+    if candidates is not None and len(candidates):
+        ax.scatter(candidates[:, 0], candidates[:, 1], candidates[:, 2], s=8, color='#777777',
+                   depthshade=False, label='candidates')
+    markers = ('o', 's', '^', 'D', 'v')
+    for rank in reversed(range(min(max_grasps, len(grasps)))):
+        grasp = grasps[rank]
         colour = RANK_COLOURS[rank % len(RANK_COLOURS)]
         points = grasp.positions
-        ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=40, color=colour,
-                   depthshade=False, label=f'grasp {rank + 1} contacts')
+        label = ('best grasp: contacts and friction cones' if rank == 0
+                 else f'grasp {rank + 1} contacts')
+        ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=70 if rank == 0 else 45,
+                   marker=markers[rank % len(markers)], color=colour, depthshade=False,
+                   edgecolors='black', linewidths=0.5, label=label)
+        if rank != 0:
+            continue
         for contact in grasp.contacts:
             for segment in _cone_lines(contact.position, contact.normal, contact.tangent,
                                        contact.friction, cone_length):
                 ax.plot(segment[:, 0], segment[:, 1], segment[:, 2], color=colour,
-                        linewidth=0.6, alpha=0.8)
+                        linewidth=0.8, alpha=0.9)
     if forces is not None and grasps:
         best = grasps[0].positions
         peak = float(np.max(np.linalg.norm(forces, axis=1)))
@@ -96,8 +116,8 @@ def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[G
         ax.quiver(tails[:, 0], tails[:, 1], tails[:, 2], scale * forces[:, 0],
                   scale * forces[:, 1], scale * forces[:, 2], color='#b2182b',
                   linewidth=1.8, arrow_length_ratio=0.25,
-                  label=f'optimized forces (longest {peak:.2f} N)')
-    centre = vertices.mean(axis=0)
+                  label=f'optimized contact forces (longest {peak:.2f} N)')
+    centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     half = 0.6 * size
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
@@ -106,11 +126,16 @@ def plot_object_grasps(vertices: FloatArray, faces: IntArray, grasps: Sequence[G
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_zlabel('z [m]')
-    ax.set_title(title)
-    ax.legend(loc='upper left', fontsize=8)
+    ax.set_title(title, fontsize=10)
+    handles, labels = ax.get_legend_handles_labels()
+    # Best grasp and its forces first, then the runners-up, then the candidates.
+    order = sorted(range(len(labels)), key=lambda i: (
+        not labels[i].startswith('best'), not labels[i].startswith('optimized'),
+        labels[i] == 'candidates', labels[i]))
+    ax.legend([handles[i] for i in order], [labels[i] for i in order], loc='upper left',
+              fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 
@@ -140,13 +165,20 @@ def plot_wrench_hull_projections(grasp: Grasp, epsilon: float, path: Path,
 
     Parameters
     ----------
-    grasp : a 3D grasp
-    epsilon : its wrench-hull epsilon (0 when not in closure)
-    path : output PNG file
-    cone_edges : m, edges of the linearized cones
-    weakest_direction : optional (6,) unit wrench direction drawn as an arrow of length epsilon
-    pairs : the (horizontal, vertical) wrench components of each panel
-    title : figure title
+    grasp : Grasp
+        A 3D grasp.
+    epsilon : float
+        Its wrench-hull epsilon (0 when not in closure).
+    path : Path
+        Output PNG file.
+    cone_edges : int
+        m, the edges of the linearized cones.
+    weakest_direction : (6,) float, optional
+        Unit wrench direction, drawn as an arrow of length epsilon.
+    pairs : sequence of (int, int)
+        The (horizontal, vertical) wrench components of each panel.
+    title : str
+        Figure title.
 
     Returns
     -------
@@ -156,8 +188,8 @@ def plot_wrench_hull_projections(grasp: Grasp, epsilon: float, path: Path,
     wrenches, owner = primitive_wrenches(grasp, cone_edges)
     columns = 2
     rows = (len(pairs) + 1) // columns
-    fig, axes = plt.subplots(rows, columns, figsize=(9.0, 4.2 * rows), dpi=110,
-                             squeeze=False)
+    fig = Figure(figsize=(9.0, 4.2 * rows), dpi=110)
+    axes = fig.subplots(rows, columns, squeeze=False)
     circle = np.linspace(0.0, 2.0 * np.pi, 200)
     for ax, (first, second) in zip(axes.ravel(), pairs):
         planar = wrenches[:, [first, second]]
@@ -194,5 +226,4 @@ def plot_wrench_hull_projections(grasp: Grasp, epsilon: float, path: Path,
                  f'{grasp.torque_scale:.3g} 1/m')
     fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
     fig.savefig(path)
-    plt.close(fig)
     return path

@@ -1,0 +1,341 @@
+"""
+The demo: plan grasps for an object through the real node, print them and draw them.
+
+``grasp_planner_demo [--mesh FILE] [--fingers N] [--friction MU] [--out DIR]`` loads the mesh
+(the embedded bottle by default), samples candidate contacts on its surface, starts the
+grasp_planner node in this process, sends it the object pose and the candidates over ROS
+topics, waits for the ranked grasps and the contact wrenches, prints a table of the best
+grasps and writes two figures: the object with the best grasps' contacts, friction cones and
+optimized forces, and projections of the best grasp's wrench hull with its epsilon ball.
+
+The object frame of the demo has its origin at the mesh's centre of mass, so the node's
+centre of mass (the object-frame origin) is the mesh's.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import math
+import os
+from pathlib import Path
+import sys
+import threading
+import time
+from typing import Any, Optional, Sequence
+
+from geometry_msgs.msg import PoseArray, PoseStamped
+from grasp_planner.core import (
+    Contact,
+    ContactModel,
+    evaluate_grasp,
+    Grasp,
+    load_object_model,
+    ObjectModel,
+    sample_antipodal_pairs,
+    sample_surface_contacts,
+)
+from grasp_planner.core.mesh import DEMO_OBJECT_DENSITY, demo_object_path
+from grasp_planner.figures import plot_object_grasps, plot_wrench_hull_projections
+from grasp_planner.node import GraspPlannerNode
+import msg_adapters
+import numpy as np
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, Header
+
+#: Where the demo places the object in the world: 0.6 m ahead, on a 0.1 m high table,
+#: turned 30 degrees about the vertical, so world and object frames differ.
+OBJECT_POSITION = (0.6, 0.0, 0.1)
+OBJECT_YAW = math.radians(30.0)
+
+#: The outputs the demo waits for; all are latched by the node.
+OUTPUT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclass(frozen=True)
+class DemoSettings:
+    """What to plan for, from the command line."""
+
+    mesh: Optional[Path]
+    fingers: int
+    friction: float
+    out: Path
+    candidates: int
+    seed: int
+    contact_model: str
+    torsional_friction: float
+    cone_edges: int
+    max_grasps: int
+    timeout: float
+
+
+@dataclass(frozen=True, eq=False)
+class DemoResult:
+    """The node's answer, converted back to the object frame."""
+
+    model: ObjectModel
+    candidates: list[Contact]
+    grasps: list[Grasp]
+    scores: Any
+    contact_wrenches: np.ndarray
+    object_forces: np.ndarray
+    planning_seconds: float
+    figures: list[Path]
+
+
+def parse_args(argv: Optional[Sequence[str]] = None) -> DemoSettings:
+    """Read the demo's command line."""
+    parser = argparse.ArgumentParser(
+        prog='grasp_planner_demo',
+        description='Plan grasps for a mesh through the grasp_planner node; print a table of '
+                    'the best grasps and write figures.')
+    parser.add_argument('--mesh', type=Path, default=None,
+                        help='STL/OBJ/PLY file in meters (default: the embedded bottle)')
+    parser.add_argument('--fingers', type=int, default=3, help='contacts per grasp (2-5)')
+    parser.add_argument('--friction', type=float, default=0.5, help='friction coefficient mu')
+    parser.add_argument('--out', type=Path, default=Path('demo_output'),
+                        help='folder for the figures (created)')
+    parser.add_argument('--candidates', type=int, default=None,
+                        help='candidate contacts sampled on the surface (default 18; for two '
+                             'fingers, antipodal pairs giving this many contacts)')
+    parser.add_argument('--seed', type=int, default=0, help='sampling seed')
+    parser.add_argument('--contact-model', default=None,
+                        choices=[m.value for m in ContactModel],
+                        help='default: soft_finger for two fingers, else hard_finger')
+    parser.add_argument('--torsional-friction', type=float, default=0.005,
+                        help='gamma [m] for soft fingers')
+    parser.add_argument('--cone-edges', type=int, default=8, help='edges of linearized cones')
+    parser.add_argument('--max-grasps', type=int, default=5, help='grasps to rank and print')
+    parser.add_argument('--timeout', type=float, default=120.0,
+                        help='seconds to wait for the node')
+    args = parser.parse_args(argv)
+    if not 2 <= args.fingers <= 5:
+        parser.error('--fingers must be between 2 and 5')
+    if not (math.isfinite(args.friction) and args.friction >= 0.0):
+        parser.error('--friction must be finite and >= 0')
+    model = args.contact_model or ('soft_finger' if args.fingers == 2 else 'hard_finger')
+    return DemoSettings(args.mesh, args.fingers, args.friction, args.out,
+                        args.candidates if args.candidates is not None else 18, args.seed,
+                        model, args.torsional_friction, args.cone_edges, args.max_grasps,
+                        args.timeout)
+
+
+def centred_model(settings: DemoSettings) -> ObjectModel:
+    """Load the mesh and move it so that its centre of mass is the object-frame origin."""
+    path = settings.mesh if settings.mesh is not None else demo_object_path()
+    model = load_object_model(path, density=DEMO_OBJECT_DENSITY)
+    return model.moved(np.eye(3), -model.center_of_mass)
+
+
+def sample_candidates(model: ObjectModel, settings: DemoSettings) -> list[Contact]:
+    """Sample candidates: antipodal pairs for two fingers, surface points otherwise."""
+    torsion = settings.torsional_friction if settings.contact_model == 'soft_finger' else 0.0
+    if settings.fingers == 2:
+        pairs = sample_antipodal_pairs(model, max(1, settings.candidates // 2), settings.seed,
+                                       settings.friction, contact_model=settings.contact_model,
+                                       torsional_friction=torsion)
+        return [contact for pair in pairs for contact in pair]
+    return sample_surface_contacts(model, settings.candidates, settings.seed, settings.friction,
+                                   contact_model=settings.contact_model,
+                                   torsional_friction=torsion)
+
+
+def object_pose() -> msg_adapters.Transform:
+    """Return the pose of the object frame in the world frame used by the demo."""
+    c, s = math.cos(OBJECT_YAW), math.sin(OBJECT_YAW)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return msg_adapters.Transform(rotation, np.array(OBJECT_POSITION))
+
+
+class DemoClient(Node):
+    """Plays perception and controller: sends the inputs, collects the latched outputs."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('grasp_planner_demo_client', **kwargs)
+        self.received: dict[str, Any] = {}
+        self.event = threading.Event()
+        self.pose_pub = self.create_publisher(PoseStamped, '/grasp_planner/object_pose', 10)
+        self.candidates_pub = self.create_publisher(
+            PoseArray, '/grasp_planner/contact_candidates', 10)
+        for topic, kind in (('ranked_grasps', PoseArray), ('grasp_contacts', PoseArray),
+                            ('grasp_scores', Float64MultiArray),
+                            ('contact_wrenches', Float64MultiArray)):
+            self.create_subscription(kind, f'/grasp_planner/{topic}',
+                                     lambda msg, name=topic: self._store(name, msg), OUTPUT_QOS)
+
+    def _store(self, name: str, msg: Any) -> None:
+        self.received[name] = msg
+        if len(self.received) == 4:
+            self.event.set()
+
+
+def _progress(message: str, final: bool = False) -> None:
+    end = '\n' if final or not sys.stderr.isatty() else '\r'
+    print(message.ljust(72), end=end, file=sys.stderr, flush=True)
+
+
+def _progress_due(last: float, now: float) -> bool:
+    # A terminal gets a live line; a log (CI, a pipe) a line every few seconds.
+    return now - last >= (0.2 if sys.stderr.isatty() else 5.0)
+
+
+def plan_through_node(model: ObjectModel, candidates: list[Contact],
+                      settings: DemoSettings) -> tuple[dict[str, Any], float]:
+    """Start the node and a client in one process, send the inputs, wait for the outputs."""
+    context = rclpy.Context()
+    rclpy.init(context=context, args=[])
+    overrides = [
+        Parameter('fingers', value=settings.fingers),
+        Parameter('contact_model', value=settings.contact_model),
+        Parameter('friction_coefficient', value=settings.friction),
+        Parameter('torsional_friction', value=(settings.torsional_friction
+                                               if settings.contact_model == 'soft_finger'
+                                               else 0.0)),
+        Parameter('cone_edges', value=settings.cone_edges),
+        Parameter('torque_scale', value=model.auto_torque_scale),
+        Parameter('object_mass', value=model.mass),
+        Parameter('max_grasps', value=settings.max_grasps),
+        # Raised only when the demo sends more candidates than the node's default bound.
+        Parameter('max_candidates', value=max(len(candidates), 64)),
+        Parameter('planning_timeout', value=settings.timeout),
+        Parameter('max_input_age', value=settings.timeout + 10.0),
+    ]
+    executor = MultiThreadedExecutor(context=context)
+    node = GraspPlannerNode(context=context, parameter_overrides=overrides)
+    client = DemoClient(context=context)
+    executor.add_node(node)
+    executor.add_node(client)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        pose = object_pose()
+        header = Header(stamp=node.get_clock().now().to_msg(), frame_id='world')
+        pose_msg = PoseStamped(header=header, pose=msg_adapters.transform_to_pose(pose))
+        candidates_msg = msg_adapters.contacts_to_pose_array(candidates, header, pose)
+        start = time.monotonic()
+        # Publish until the node has matched both publishers, then once more for safety.
+        while (client.pose_pub.get_subscription_count() == 0
+               or client.candidates_pub.get_subscription_count() == 0):
+            if time.monotonic() - start > 10.0:
+                raise RuntimeError('the node did not subscribe to the demo inputs')
+            time.sleep(0.02)
+        client.pose_pub.publish(pose_msg)
+        time.sleep(0.05)
+        client.candidates_pub.publish(candidates_msg)
+        combinations = math.comb(len(candidates), settings.fingers)
+        shown = start
+        while not client.event.wait(0.2):
+            now = time.monotonic()
+            elapsed = now - start
+            if _progress_due(shown, now):
+                shown = now
+                _progress(f'planning: {combinations} combinations of {len(candidates)} '
+                          f'candidates, {elapsed:5.1f} s')
+            if elapsed > settings.timeout:
+                raise RuntimeError(f'no answer from the node within {settings.timeout:.0f} s')
+        elapsed = time.monotonic() - start
+        _progress(f'planned {combinations} combinations in {elapsed:.2f} s', final=True)
+        return dict(client.received), elapsed
+    finally:
+        executor.shutdown()
+        client.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        spinner.join(timeout=5.0)
+
+
+def grasps_from_contacts(msg: PoseArray, settings: DemoSettings, model: ObjectModel,
+                         reference: Sequence[Contact]) -> list[Grasp]:
+    """Rebuild the ranked grasps (object frame) from the node's ~/grasp_contacts."""
+    contacts = msg_adapters.pose_array_to_contacts(
+        msg, world_frame='world', object_frame='object', object_transform=object_pose(),
+        friction=settings.friction, model=settings.contact_model,
+        torsional_friction=reference[0].torsional_friction if reference else 0.0,
+        max_points=len(msg.poses) + 1)
+    return [Grasp(contacts[i:i + settings.fingers], torque_scale=model.auto_torque_scale)
+            for i in range(0, len(contacts), settings.fingers)]
+
+
+def format_table(scores: Any, contact_wrenches: np.ndarray) -> str:
+    """Return the table of ranked grasps and the best grasp's contact wrenches."""
+    lines = [f'{"rank":>4} {"score":>9} {"epsilon":>9} {"volume":>11} {"max force [N]":>14}']
+    for rank in range(len(scores.score)):
+        lines.append(f'{rank + 1:>4} {scores.score[rank]:9.4f} {scores.epsilon[rank]:9.4f} '
+                     f'{scores.volume[rank]:11.3e} {scores.max_contact_force[rank]:14.3f}')
+    if len(contact_wrenches):
+        lines.append('')
+        lines.append('target contact wrenches of the best grasp (world frame, N and N m):')
+        lines.append(f'{"finger":>6} ' + ' '.join(f'{c:>8}' for c in msg_adapters.WRENCH_COLUMNS))
+        for finger, row in enumerate(contact_wrenches):
+            lines.append(f'{finger + 1:>6} ' + ' '.join(f'{v:8.3f}' for v in row))
+        total = contact_wrenches[:, :3].sum(axis=0)
+        lines.append(f'{"sum":>6} ' + ' '.join(f'{v:8.3f}' for v in total)
+                     + '   (holds the weight: sum of forces = m g up)')
+    return '\n'.join(lines)
+
+
+def run(settings: DemoSettings) -> DemoResult:
+    """Run the whole demo; return what the node answered and the figures written."""
+    model = centred_model(settings)
+    candidates = sample_candidates(model, settings)
+    if len(candidates) < settings.fingers:
+        raise RuntimeError(f'only {len(candidates)} candidates could be sampled')
+    received, elapsed = plan_through_node(model, candidates, settings)
+    scores = msg_adapters.multiarray_to_scores(received['grasp_scores'])
+    wrenches = msg_adapters.multiarray_to_contact_wrenches(received['contact_wrenches'])
+    grasps = grasps_from_contacts(received['grasp_contacts'], settings, model, candidates)
+    rotation = object_pose().rotation
+    object_forces = wrenches[:, :3] @ rotation if len(wrenches) else np.zeros((0, 3))
+    settings.out.mkdir(parents=True, exist_ok=True)
+    figures: list[Path] = []
+    name = (settings.mesh.stem if settings.mesh is not None else 'bottle')
+    if grasps:
+        figures.append(plot_object_grasps(
+            model.vertices, model.faces, grasps, settings.out / 'grasps.png',
+            forces=object_forces if len(object_forces) else None,
+            candidates=np.array([c.position for c in candidates]),
+            title=f'{name}: best {min(3, len(grasps))} of {len(grasps)} ranked grasps '
+                  f'({settings.fingers} {settings.contact_model} contacts, '
+                  f'mu = {settings.friction:g})'))
+        quality = evaluate_grasp(grasps[0], settings.cone_edges)
+        figures.append(plot_wrench_hull_projections(
+            grasps[0], quality.epsilon, settings.out / 'wrench_hull.png',
+            cone_edges=settings.cone_edges, weakest_direction=quality.weakest_direction,
+            title=f'{name}, best grasp'))
+    return DemoResult(model, candidates, grasps, scores, wrenches, object_forces, elapsed,
+                      figures)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the demo from the command line; return the exit status."""
+    settings = parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    try:
+        result = run(settings)
+    except (RuntimeError, ValueError, OSError) as error:
+        print(f'grasp_planner_demo: {error}', file=sys.stderr)
+        return 1
+    model = result.model
+    print(f'object: {settings.mesh or "embedded bottle"}, mass {model.mass:.3f} kg, '
+          f'radius {model.radius * 1000:.0f} mm, torque scale {model.auto_torque_scale:.2f} 1/m')
+    print(f'{len(result.candidates)} candidates, {settings.fingers} '
+          f'{settings.contact_model} fingers, mu = {settings.friction:g}, '
+          f'{len(result.grasps)} force-closure grasps ranked by epsilon '
+          f'(answer after {result.planning_seconds:.2f} s)\n')
+    if not result.grasps:
+        print('no candidate grasp is in force closure: try more candidates or more friction')
+        return 0
+    print(format_table(result.scores, result.contact_wrenches))
+    print('\nfigures:')
+    for path in result.figures:
+        print(f'  {path}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

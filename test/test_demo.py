@@ -1,0 +1,61 @@
+"""The demo end to end: the real node over ROS topics, the printed table, the figures."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+from grasp_planner import demo
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_demo_plans_through_the_node_and_writes_figures(tmp_path):
+    settings = demo.parse_args(['--out', str(tmp_path), '--candidates', '10',
+                                '--max-grasps', '3'])
+    result = demo.run(settings)
+    assert result.grasps, 'the bottle with 10 candidates has closure grasps'
+    assert len(result.grasps) <= 3
+    assert np.all(np.diff(result.scores.score) <= 0.0), 'ranked best first'
+    assert np.all(result.scores.force_closure)
+    # The contact forces hold the bottle's weight: they sum to m g upwards in the world.
+    total = result.contact_wrenches[:, :3].sum(axis=0)
+    np.testing.assert_allclose(total, [0.0, 0.0, result.model.mass * 9.80665], atol=1e-4)
+    for grasp, force in zip(result.grasps[0].contacts, result.object_forces):
+        normal = float(force @ grasp.normal)
+        tangential = np.linalg.norm(force - normal * grasp.normal)
+        assert tangential <= grasp.friction * normal + 1e-6
+    assert [p.name for p in result.figures] == ['grasps.png', 'wrench_hull.png']
+    for path in result.figures:
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+        assert path.stat().st_size > 10_000
+
+
+def test_demo_command_prints_the_table(tmp_path):
+    run = subprocess.run(
+        [sys.executable, '-m', 'grasp_planner.demo', '--out', str(tmp_path), '--fingers', '2',
+         '--candidates', '12', '--max-grasps', '3'],
+        cwd=REPO, capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr
+    assert 'soft_finger' in run.stdout
+    assert 'max force [N]' in run.stdout
+    assert 'target contact wrenches of the best grasp' in run.stdout
+    assert (tmp_path / 'grasps.png').stat().st_size > 10_000
+
+
+def test_demo_rejects_bad_arguments(tmp_path):
+    run = subprocess.run(
+        [sys.executable, '-m', 'grasp_planner.demo', '--fingers', '9', '--out', str(tmp_path)],
+        cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert '--fingers must be between 2 and 5' in run.stderr
+
+
+def test_demo_reports_a_missing_mesh(tmp_path):
+    run = subprocess.run(
+        [sys.executable, '-m', 'grasp_planner.demo', '--mesh', str(tmp_path / 'nope.stl'),
+         '--out', str(tmp_path)],
+        cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1
+    assert 'nope.stl' in run.stderr
+    assert 'Traceback' not in run.stderr
