@@ -30,8 +30,6 @@ import threading
 import time
 from typing import Any, Callable, Iterable, Optional, Sequence, TextIO
 
-import numpy as np
-
 from grasp_planner.bag_io import (
     BagError,
     header_stamp_ns,
@@ -41,10 +39,11 @@ from grasp_planner.bag_io import (
     read_bag_messages,
     RecordedMessage,
 )
+import numpy as np
 
 #: The node's inputs (private topics), by name.
 INPUT_TOPICS = ('object_pose', 'contact_candidates', 'contact_candidates_cloud',
-                'external_wrench')
+                'external_wrench', 'grasp_outcome')
 #: The node's outputs (private topics) with their types; /diagnostics is global.
 OUTPUT_TYPES = {
     'ranked_grasps': 'geometry_msgs/msg/PoseArray',
@@ -532,7 +531,7 @@ class Replayer:
             self._node.create_subscription(
                 message_class(msgtype), topic,
                 lambda data, topic=topic: self._on_output(topic, data), qos, raw=True)
-        self.result.outputs = {topic: 0 for topic in outputs}
+        self.result.outputs = dict.fromkeys(outputs, 0)
 
     def _wait_for_inputs(self) -> None:
         """Wait until the node subscribes to the replayed inputs and to /clock."""
@@ -887,6 +886,7 @@ class CompareOptions:
 
 
 class _Comparer:
+
     def __init__(self, options: CompareOptions) -> None:
         self.options = options
         self.differences: list[Difference] = []
@@ -1153,6 +1153,7 @@ def _parse(parser: argparse.ArgumentParser, argv: Sequence[str]) -> argparse.Nam
 
 
 class _Exit(Exception):
+
     def __init__(self, code: int) -> None:
         super().__init__(code)
         self.code = code

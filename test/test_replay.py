@@ -13,18 +13,13 @@ import shutil
 import subprocess
 import sys
 
+from grasp_planner import replay as tool
+from grasp_planner.bag_io import DEFAULT_QOS, InputBag, qos_from_recorded
 import pytest
-
-pytest.importorskip('rclpy')
-pytest.importorskip('rosbags')
-
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
-from rosbags.typesys import get_typestore, Stores  # noqa: E402
-
-from grasp_planner import replay as tool  # noqa: E402
-from grasp_planner.bag_io import DEFAULT_QOS, InputBag, qos_from_recorded  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -59,7 +54,7 @@ def _add_status_service(node):
     from std_srvs.srv import Trigger
 
     lock = threading.Lock()
-    received = {name: 0 for name in tool.INPUT_TOPICS}
+    received = dict.fromkeys(tool.INPUT_TOPICS, 0)
     published = {}
 
     def counting_callback(callback, name):
