@@ -10,7 +10,8 @@ from grasp_planner.bandit import BanditStateError, grasp_distance
 from grasp_planner.core import Contact, Grasp, rank_grasps
 from grasp_planner.core.robust import robust_rerank, Uncertainty
 from grasp_planner.node import GraspPlannerNode
-from grasp_planner.planner import ROBUST_SEED
+from grasp_planner.parameters import from_values
+from grasp_planner.planner import GraspPlanner, ROBUST_SEED
 import numpy as np
 import pytest
 import rclpy
@@ -143,3 +144,34 @@ def test_a_corrupt_bandit_state_file_stops_the_node_at_start(tmp_path):
     finally:
         rclpy.shutdown(context=context)
     assert path.read_text() == '{"schema": "something else"}'
+
+
+def test_the_planner_publishes_the_bandit_choice_first_and_reoptimizes_it():
+    # ROS-free: the planner object the node owns.
+    params = from_values({**ROBUST, 'bandit_enabled': True, 'bandit_prior_strength': 0.0})
+    planner = GraspPlanner(params, bandit_seed=3)
+    planner.set_object_pose(np.eye(3), np.zeros(3), 0)
+    planner.set_candidates(ring_contacts(), 0, False)
+    reference = GraspPlanner(from_values({**ROBUST, 'quality_metric': 'epsilon'}))
+    reference.set_object_pose(np.eye(3), np.zeros(3), 0)
+    reference.set_candidates(ring_contacts(), 0, False)
+    nominal = [g.ranked.contact_indices for g in reference.plan(0).grasps]
+    firsts = set()
+    for _ in range(8):
+        result = planner.plan(0)
+        chosen = result.grasps[0]
+        assert planner.bandit().bandit.match(chosen.grasp) == planner.bandit().pending
+        rest = [g.ranked.contact_indices for g in result.grasps[1:]]
+        assert rest == [i for i in nominal if i != chosen.ranked.contact_indices]
+        assert set(result.score_extra_columns()) >= {'p_force_closure', 'p_low', 'p_high'}
+        firsts.add(chosen.ranked.contact_indices)
+        assert planner.record_outcome(True) == 'recorded'
+        assert planner.record_outcome(True) == 'no_pending_grasp'
+    assert len(firsts) > 1, 'uniform priors and successes everywhere: the choice must vary'
+    # A new external wrench re-solves the forces of the published (chosen) grasp.
+    result = planner.plan(0)
+    planner.set_external_wrench([0.0, 0.0, -3.0, 0.0, 0.0, 0.0], 0, False)
+    again = planner.reoptimize(0)
+    assert again.grasps[0].ranked is result.grasps[0].ranked
+    np.testing.assert_allclose(again.grasps[0].force.world_forces.sum(axis=0), [0, 0, 3.0],
+                               atol=1e-6)
