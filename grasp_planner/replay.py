@@ -1024,7 +1024,7 @@ def _replay_parser() -> argparse.ArgumentParser:
         prog='grasp_planner_replay',
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description='Replay a recorded rosbag2 bag (sqlite3 or mcap) through the grasp '
-                    'planner node and record every output of the node into an mcap bag.',
+                    'planner node\nand record every output of the node into an mcap bag.',
         epilog='examples:\n'
                '  grasp_planner_replay robot_bag --out out/replay --as-fast-as-possible \\\n'
                '      --params-file config/grasp_planner.yaml \\\n'
@@ -1169,6 +1169,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _run_compare(args.golden, args.output, _compare_options(args), out)
         args = _parse(_replay_parser(), argv)
         compare = _compare_options(args) if args.compare else None
+        for name in ('timeout', 'startup_timeout'):
+            value = getattr(args, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise UsageError(f'--{name.replace("_", "-")} must be > 0, got {value!r}')
         node_name = _absolute(args.node_name, '/', '--node-name')
         options = ReplayOptions(
             input_bag=args.input_bag, out=args.out, params_file=args.params_file,
