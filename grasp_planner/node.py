@@ -1,18 +1,29 @@
 """
 The grasp_planner node: ranked force-closure grasps and target contact wrenches.
 
-A thin rclpy node (DESIGN.md section 4, docs/node.md): callbacks convert messages with
-:mod:`msg_adapters` and store them in a ROS-free :class:`~grasp_planner.planner.GraspPlanner`;
-planning runs on a :class:`~grasp_planner.planner.PlanningWorker` thread, which also
-publishes, so the executor never waits for a plan. Parameters come from the one table in
-:mod:`grasp_planner.parameters` and are read through a frozen snapshot.
+A thin rclpy node (DESIGN.md section 4, docs/node.md, docs/reliability.md): callbacks convert
+messages with :mod:`msg_adapters` and store them in a ROS-free
+:class:`~grasp_planner.planner.GraspPlanner`; planning runs on a
+:class:`~grasp_planner.planner.PlanningWorker` thread, which also publishes, so the executor
+never waits for a plan. Parameters come from the one table in :mod:`grasp_planner.parameters`
+and are read through a frozen snapshot.
+
+The node is a trust boundary between perception and a controller: every rejected input is
+counted per reason, with a throttled warning; a plan that fails, times out or has no feasible
+contact forces publishes nothing new; the last contact wrenches are withdrawn (an empty
+``~/contact_wrenches``) once older than ``max_input_age``; nothing non-finite is published.
+
+:class:`GraspPlannerNode` is configured and activated in its constructor; the managed variant
+(:mod:`grasp_planner.lifecycle_node`) is the same class with ``autostart=False``, driven by the
+lifecycle transitions.
 """
 
 from __future__ import annotations
 
 from concurrent.futures import CancelledError
 from contextlib import contextmanager
-from typing import Any, Iterator, Optional
+import threading
+from typing import Any, Callable, Iterator, Optional
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -21,7 +32,7 @@ import msg_adapters
 from msg_adapters import RejectedInput, Transform
 import numpy as np
 import rclpy
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -34,11 +45,13 @@ from rclpy.qos import (
 )
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import PointCloud2
+from shape_msgs.msg import Mesh
 from std_msgs.msg import Bool, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from grasp_planner.bandit import BanditStateError
+from grasp_planner.core.mesh import DEFAULT_MAX_FACES, ObjectModel
 from grasp_planner.parameters import (
     descriptors,
     from_values,
@@ -46,11 +59,14 @@ from grasp_planner.parameters import (
     InvalidParameterError,
     PARAMETERS,
     SPECS,
-    updated,
 )
 from grasp_planner.planner import (
+    build_object_model,
     EventCounter,
     GraspPlanner,
+    MODEL_PARAMETERS,
+    ModelSource,
+    object_mass_of,
     PlanKind,
     PlanningWorker,
     PlanResult,
@@ -63,6 +79,8 @@ INPUT_QOS = qos_profile_sensor_data
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: ~/object_mesh: reliable and transient local, like robot_description; publish it latched.
+MESH_QOS = LATCHED_QOS
 #: /diagnostics as diagnostic_updater publishes it: reliable, volatile.
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -73,14 +91,24 @@ OUTCOME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          durability=DurabilityPolicy.VOLATILE)
 #: Period of /diagnostics [s].
 DIAGNOSTICS_PERIOD = 1.0
+#: Period [s] of the check that withdraws contact wrenches older than max_input_age.
+COMMAND_CHECK_PERIOD = 0.1
+#: Largest number of triangles accepted on ~/object_mesh (and from object_mesh files).
+MAX_MESH_FACES = DEFAULT_MAX_FACES
+#: Statuses that are faults: diagnostics ERROR, a logged error, nothing new published.
+FAULTS = (PlanStatus.FAILED, PlanStatus.TIMEOUT, PlanStatus.FORCE_INFEASIBLE,
+          PlanStatus.TOO_MANY_COMBINATIONS)
+#: Reasons of not planning that are normal while waiting (not counted as problems).
+WAITING = ('no_object_pose', 'no_candidates')
 #: Identity transform: keeps an external wrench in the frame it came in (the planner rotates a
 #: world-frame wrench with the pose current at planning time).
 _IDENTITY = Transform.identity()
+_NS = 1_000_000_000
 
 
 def ns_to_time(stamp_ns: int) -> Time:
     """Return integer nanoseconds as a builtin_interfaces/Time."""
-    return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    return Time(sec=stamp_ns // _NS, nanosec=stamp_ns % _NS)
 
 
 class GraspPlannerNode(Node):
@@ -91,6 +119,9 @@ class GraspPlannerNode(Node):
     ----------
     node_name : the node's name (remappable with ``--ros-args -r __node:=...``)
     diagnostics_period : period of /diagnostics [s]
+    command_check_period : period [s] of the withdrawal check of stale contact wrenches
+    autostart : configure (parameters, object model, topics) and activate in the constructor;
+        False leaves both to the caller (the lifecycle variant)
     **kwargs : passed to rclpy.node.Node (``context``, ``namespace``, ``cli_args``,
         ``parameter_overrides``, ...), so tests build the node in a Context of their own and a
         lifecycle variant can share the class
@@ -103,61 +134,43 @@ class GraspPlannerNode(Node):
         when bandit_enabled is set and bandit_state_file is corrupt or foreign (it is never
         replaced silently).
 
+    A bad ``object_mesh`` does not raise: the node logs the reason and plans without a model.
+
     """
 
     def __init__(self, node_name: str = 'grasp_planner', *,
-                 diagnostics_period: float = DIAGNOSTICS_PERIOD, **kwargs: Any) -> None:
+                 diagnostics_period: float = DIAGNOSTICS_PERIOD,
+                 command_check_period: float = COMMAND_CHECK_PERIOD,
+                 autostart: bool = True, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self._diagnostics_period = diagnostics_period
+        self._command_check_period = command_check_period
         table = descriptors()
         for spec in PARAMETERS:
             self.declare_parameter(spec.name, spec.default, table[spec.name])
-        try:
-            self._params = from_values({s.name: self.get_parameter(s.name).value
-                                        for s in PARAMETERS})
-        except InvalidParameterError:
-            self.destroy_node()
-            raise
         self.rejections = EventCounter()
         self.problems = EventCounter()
-        self._last_result: Optional[PlanResult] = None
-        self._pending_world_candidates: Optional[int] = None
-        self._planner = GraspPlanner(self._params)
-        if self._params.bandit_enabled:
-            try:
-                self._planner.bandit()
-            except BanditStateError:
-                self.destroy_node()
-                raise
-        self._sync: msg_adapters.ApproximateSync[Transform, Any] = msg_adapters.ApproximateSync(
-            msg_adapters.seconds_to_ns(self._params.sync_slop))
-
-        self._ranked_pub = self.create_publisher(PoseArray, '~/ranked_grasps', LATCHED_QOS)
-        self._contacts_pub = self.create_publisher(PoseArray, '~/grasp_contacts', LATCHED_QOS)
-        self._scores_pub = self.create_publisher(Float64MultiArray, '~/grasp_scores',
-                                                 LATCHED_QOS)
-        self._wrenches_pub = self.create_publisher(Float64MultiArray, '~/contact_wrenches',
-                                                   LATCHED_QOS)
-        self._markers_pub = self.create_publisher(MarkerArray, '~/markers', LATCHED_QOS)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                                      DIAGNOSTICS_QOS)
-        self.create_subscription(PoseStamped, '~/object_pose', self._on_object_pose, INPUT_QOS)
-        self.create_subscription(PoseArray, '~/contact_candidates', self._on_candidates,
-                                 INPUT_QOS)
-        self.create_subscription(PointCloud2, '~/contact_candidates_cloud',
-                                 self._on_candidate_cloud, INPUT_QOS)
-        self.create_subscription(WrenchStamped, '~/external_wrench', self._on_external_wrench,
-                                 INPUT_QOS)
-        self.create_subscription(Bool, '~/grasp_outcome', self._on_grasp_outcome, OUTCOME_QOS)
-        # Its own group: on a MultiThreadedExecutor the service waits for the worker while
-        # subscriptions and parameter services keep running.
-        self.create_service(Trigger, '~/plan', self._on_plan,
-                            callback_group=ReentrantCallbackGroup())
-        self.create_timer(diagnostics_period, self._publish_diagnostics)
+        self.withdrawals = EventCounter()
+        self.received = EventCounter()
+        self._params = GraspPlannerParameters()
+        self._configured = False
+        self._active = False
+        self._publish_lock = threading.RLock()
+        self._entities: list[tuple[Callable[[Any], Any], Any]] = []
+        self._pending_model: Optional[tuple[GraspPlannerParameters, Optional[ModelSource],
+                                            Optional[ObjectModel]]] = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._on_parameters_set)
-
-        self._worker: PlanningWorker[PlanResult] = PlanningWorker(self._run_job)
-        self._worker.start()
+        if autostart:
+            try:
+                model_error = self._configure()
+            except (InvalidParameterError, BanditStateError):
+                self.destroy_node()
+                raise
+            if model_error:
+                self.get_logger().error(f'object_mesh: {model_error}; planning without an '
+                                        'object model until a valid mesh is set')
+            self._activate()
 
     @property
     def params(self) -> GraspPlannerParameters:
@@ -166,33 +179,144 @@ class GraspPlannerNode(Node):
 
     @property
     def planner(self) -> GraspPlanner:
-        """The ROS-free planner holding the latest inputs."""
+        """The ROS-free planner holding the latest inputs (configured nodes only)."""
         return self._planner
 
     @property
     def planning_idle(self) -> bool:
         """True when no plan runs or waits (every received input has been planned on)."""
-        return self._worker.idle
+        worker = getattr(self, '_worker', None)
+        return worker is None or worker.idle
 
     @property
     def last_result(self) -> Optional[PlanResult]:
         """The last planning result (published or not)."""
-        return self._last_result
+        return getattr(self, '_last_result', None)
+
+    @property
+    def active(self) -> bool:
+        """True while the node plans and publishes."""
+        return self._active
 
     def destroy_node(self) -> None:
-        """Stop the planning worker, then destroy the node."""
-        worker = getattr(self, '_worker', None)
-        if worker is not None and not worker.stop(timeout=2.0 * self._params.planning_timeout
-                                                  + 1.0):
-            self.get_logger().warning('the planning worker did not stop in time')
+        """Stop the planning worker and free the topics, then destroy the node."""
+        if self._configured:
+            self._cleanup()
         super().destroy_node()
+
+    # Configuration and activation (the lifecycle variant calls these from its transitions).
+
+    def _read_parameters(self) -> GraspPlannerParameters:
+        return from_values({s.name: self.get_parameter(s.name).value for s in PARAMETERS})
+
+    def _configure(self) -> str:
+        """
+        Read the parameters, load the object model, create topics, services and the worker.
+
+        Returns
+        -------
+        '' or why ``object_mesh`` could not be loaded (the node is configured without a model)
+
+        Raises
+        ------
+        InvalidParameterError, BanditStateError
+            when the parameters are invalid or the bandit state is unreadable (nothing is
+            created then).
+
+        """
+        params = self._read_parameters()
+        planner = GraspPlanner(params)
+        if params.bandit_enabled:
+            planner.bandit()
+        self._params, self._planner = params, planner
+        self._last_result: Optional[PlanResult] = None
+        self._pending_world_candidates: Optional[int] = None
+        self._sync: msg_adapters.ApproximateSync[Transform, Any] = msg_adapters.ApproximateSync(
+            msg_adapters.seconds_to_ns(params.sync_slop))
+        self._command_stamp_ns: Optional[int] = None
+        self._command_state = 'none'
+        self._model_source: Optional[ModelSource] = None
+        self._model_error = ''
+        if params.object_mesh:
+            self._model_error = self._try_model(ModelSource('file', params.object_mesh),
+                                                params)
+
+        outputs = self._create_output_publisher
+        self._ranked_pub = outputs(PoseArray, '~/ranked_grasps')
+        self._contacts_pub = outputs(PoseArray, '~/grasp_contacts')
+        self._scores_pub = outputs(Float64MultiArray, '~/grasp_scores')
+        self._wrenches_pub = outputs(Float64MultiArray, '~/contact_wrenches')
+        self._markers_pub = outputs(MarkerArray, '~/markers')
+        self._diagnostics_pub = self._own(self.destroy_publisher, self.create_publisher(
+            DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS))
+        # Inputs in a group of their own, so that at high input rates the default group
+        # (parameter and lifecycle services) is not queued behind them.
+        inputs = MutuallyExclusiveCallbackGroup()
+        for kind, topic, callback, qos in (
+                (PoseStamped, '~/object_pose', self._on_object_pose, INPUT_QOS),
+                (PoseArray, '~/contact_candidates', self._on_candidates, INPUT_QOS),
+                (PointCloud2, '~/contact_candidates_cloud', self._on_candidate_cloud,
+                 INPUT_QOS),
+                (WrenchStamped, '~/external_wrench', self._on_external_wrench, INPUT_QOS),
+                (Bool, '~/grasp_outcome', self._on_grasp_outcome, OUTCOME_QOS)):
+            self._own(self.destroy_subscription, self.create_subscription(
+                kind, topic, callback, qos, callback_group=inputs))
+        # Building a large mesh takes a while: not in the inputs' group.
+        self._own(self.destroy_subscription, self.create_subscription(
+            Mesh, '~/object_mesh', self._on_object_mesh, MESH_QOS,
+            callback_group=MutuallyExclusiveCallbackGroup()))
+        # Its own group: on a MultiThreadedExecutor the service waits for the worker while
+        # subscriptions and parameter services keep running.
+        self._own(self.destroy_service, self.create_service(
+            Trigger, '~/plan', self._on_plan, callback_group=ReentrantCallbackGroup()))
+        timers = MutuallyExclusiveCallbackGroup()
+        self._own(self.destroy_timer, self.create_timer(
+            self._diagnostics_period, self._publish_diagnostics, callback_group=timers))
+        self._own(self.destroy_timer, self.create_timer(
+            self._command_check_period, self._check_command_age, callback_group=timers))
+        self._worker: PlanningWorker[PlanResult] = PlanningWorker(self._run_job)
+        self._worker.start()
+        self._configured = True
+        return self._model_error
+
+    def _activate(self) -> None:
+        """Start planning and publishing, at once on the latest inputs."""
+        with self._publish_lock:
+            self._active = True
+        self._worker.request(PlanKind.PLAN)
+
+    def _deactivate(self) -> None:
+        """Withdraw the outputs (an empty plan), then stop planning and publishing."""
+        with self._publish_lock:
+            self._withdraw('deactivated')
+            self._active = False
+
+    def _cleanup(self) -> None:
+        """Stop the worker and destroy every topic, service and timer; forget the inputs."""
+        self._active = False
+        if not self._worker.stop(timeout=2.0 * self._params.planning_timeout + 1.0):
+            self.get_logger().warning('the planning worker did not stop in time')
+        for destroy, entity in reversed(self._entities):
+            destroy(entity)
+        self._entities.clear()
+        self._planner.set_object_model(None)
+        self._configured = False
+
+    def _own(self, destroy: Callable[[Any], Any], entity: Any) -> Any:
+        self._entities.append((destroy, entity))
+        return entity
+
+    def _create_output_publisher(self, msg_type: Any, topic: str) -> Any:
+        """Create a latched plan output (a lifecycle publisher in the managed variant)."""
+        return self._own(self.destroy_publisher,
+                         self.create_publisher(msg_type, topic, LATCHED_QOS))
 
     # Callbacks: convert with msg_adapters, store, ask the worker for a plan.
 
     def _on_object_pose(self, msg: PoseStamped) -> None:
         with self._rejecting('object_pose'):
             transform = msg_adapters.pose_stamped_to_transform(msg, self._params.world_frame)
-            stamp = msg_adapters.stamp_to_ns(msg.header.stamp)
+            stamp = self._checked_stamp(msg.header.stamp)
             self._planner.set_object_pose(transform.rotation, transform.translation, stamp)
             pair = self._sync.add_pose(stamp, transform)
             if pair is not None:
@@ -200,14 +324,16 @@ class GraspPlannerNode(Node):
             elif (self._pending_world_candidates is not None
                   and stamp - self._pending_world_candidates > self._sync.slop_ns):
                 self._pending_world_candidates = None
-                self.rejections.count('no_synchronized_pose')
-            self._worker.request(PlanKind.PLAN)
+                self._count_rejection('no_synchronized_pose', 'world-frame candidates found no '
+                                      f'object pose within sync_slop {self._params.sync_slop:g} s')
+            self._request(PlanKind.PLAN)
 
     def _on_candidates(self, msg: PoseArray) -> None:
-        self._receive_candidates(msg, msg_adapters.pose_array_to_contacts)
+        self._receive_candidates(msg, msg_adapters.pose_array_to_contacts, 'contact_candidates')
 
     def _on_candidate_cloud(self, msg: PointCloud2) -> None:
-        self._receive_candidates(msg, msg_adapters.cloud_to_contacts)
+        self._receive_candidates(msg, msg_adapters.cloud_to_contacts,
+                                 'contact_candidates_cloud')
 
     def _on_external_wrench(self, msg: WrenchStamped) -> None:
         with self._rejecting('external_wrench'):
@@ -215,11 +341,22 @@ class GraspPlannerNode(Node):
             wrench = msg_adapters.wrench_stamped_to_array(
                 msg, world_frame=p.world_frame, object_frame=p.object_frame,
                 object_transform=_IDENTITY)
-            self._planner.set_external_wrench(wrench, msg_adapters.stamp_to_ns(msg.header.stamp),
+            self._planner.set_external_wrench(wrench, self._checked_stamp(msg.header.stamp),
                                               msg.header.frame_id == p.world_frame)
-            self._worker.request(PlanKind.REOPTIMIZE)
+            self._request(PlanKind.REOPTIMIZE)
+
+    def _on_object_mesh(self, msg: Mesh) -> None:
+        with self._rejecting('object_mesh'):
+            vertices, faces = msg_adapters.mesh_to_arrays(msg, MAX_MESH_FACES)
+            source = ModelSource('message', self.resolve_topic_name('~/object_mesh'),
+                                 vertices, faces)
+            error = self._try_model(source, self._params)
+            if error:
+                raise RejectedInput('invalid_mesh', error)
+            self._request(PlanKind.PLAN)
 
     def _on_grasp_outcome(self, msg: Bool) -> None:
+        self.received.count('grasp_outcome')
         try:
             status = self._planner.record_outcome(bool(msg.data))
         except BanditStateError as error:
@@ -227,12 +364,15 @@ class GraspPlannerNode(Node):
             self.get_logger().error(f'grasp outcome kept in memory only: {error}')
             status = 'recorded'
         if status == 'recorded':
-            self._worker.request(PlanKind.PLAN)  # the bandit chooses anew
+            self._request(PlanKind.PLAN)  # the bandit chooses anew
         else:
             self.rejections.count(f'grasp_outcome_{status}')
 
     def _on_plan(self, request: Trigger.Request,
                  response: Trigger.Response) -> Trigger.Response:
+        if not self._active:
+            response.success, response.message = False, 'inactive: not planning'
+            return response
         wait = 2.0 * self._params.planning_timeout + 1.0
         try:
             result = self._worker.request(PlanKind.PLAN).result(timeout=wait)
@@ -249,58 +389,152 @@ class GraspPlannerNode(Node):
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters if p.name in SPECS}
         try:
-            updated(self._params, changes)
+            candidate = from_values({**self._current_values(), **changes})
         except InvalidParameterError as error:
             return SetParametersResult(successful=False, reason=str(error))
+        self._pending_model = None
+        if self._configured and set(changes) & set(MODEL_PARAMETERS):
+            source = self._model_source_after(candidate, changes)
+            model = None
+            if source is not None:
+                try:
+                    model, notes = build_object_model(source, candidate)
+                except Exception as error:  # noqa: B902 - any bad mesh refuses the set
+                    return SetParametersResult(successful=False,
+                                               reason=f'object_mesh: {_reason(error)}')
+                self._log_mesh_notes(notes)
+            self._pending_model = (candidate, source, model)
         return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
         changes = {p.name: p.value for p in parameters if p.name in SPECS}
-        if not changes:
+        if not changes or not self._configured:
             return
-        self._params = updated(self._params, changes)
+        self._params = self._read_parameters()
+        pending, self._pending_model = self._pending_model, None
+        if pending is not None and pending[0] == self._params:
+            self._install_model(pending[1], pending[2])
         self._planner.set_parameters(self._params)
         self._sync.set_slop(msg_adapters.seconds_to_ns(self._params.sync_slop))
-        self._worker.request(PlanKind.PLAN)
+        self._request(PlanKind.PLAN)
 
     # Helpers of the callbacks.
 
+    def _current_values(self) -> dict[str, Any]:
+        return {s.name: self.get_parameter(s.name).value for s in PARAMETERS}
+
+    def _request(self, kind: PlanKind) -> None:
+        if self._active:
+            self._worker.request(kind)
+
+    def _count_rejection(self, reason: str, text: str) -> None:
+        """Count a rejection per reason; warn at the first of each reason, then throttled."""
+        if self.rejections.count(reason) == 1:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().warning(text, throttle_duration_sec=5.0)
+
     @contextmanager
     def _rejecting(self, topic: str) -> Iterator[None]:
-        """Count and log a RejectedInput raised by an adapter instead of propagating it."""
+        """Count the message; count and log a RejectedInput instead of propagating it."""
+        self.received.count(topic)
         try:
             yield
         except RejectedInput as error:
-            text = f'rejected ~/{topic}: {error}'
-            if self.rejections.count(error.reason_code) == 1:
-                self.get_logger().warning(text)  # the first of each reason, always
-            else:
-                self.get_logger().warning(text, throttle_duration_sec=5.0)
+            self._count_rejection(error.reason_code, f'rejected ~/{topic}: {error}')
 
-    def _receive_candidates(self, msg: Any, convert: Any) -> None:
-        with self._rejecting('contact_candidates'):
+    def _checked_stamp(self, stamp: Any, ages: bool = True) -> int:
+        """
+        Return a header stamp [ns] after the age checks against the node's clock.
+
+        Raises RejectedInput 'stale_stamp' (older than max_input_age, unless ``ages`` is
+        False) or 'future_stamp' (as far ahead); no check while the clock is zero (sim time
+        before the first /clock) or with max_input_age 0.
+        """
+        stamp_ns = msg_adapters.stamp_to_ns(stamp)
+        limit = self._params.max_input_age
+        now = self.get_clock().now().nanoseconds
+        if now == 0 or limit <= 0.0:
+            return stamp_ns
+        age = (now - stamp_ns) / _NS
+        if ages and age > limit:
+            raise RejectedInput('stale_stamp', f'stamp {stamp_ns / _NS:.3f} s is {age:.3g} s '
+                                f'old, more than max_input_age {limit:g} s')
+        if -age > limit:
+            raise RejectedInput('future_stamp', f'stamp {stamp_ns / _NS:.3f} s is {-age:.3g} s '
+                                f'ahead of the clock, more than max_input_age {limit:g} s')
+        return stamp_ns
+
+    def _receive_candidates(self, msg: Any, convert: Any, topic: str) -> None:
+        with self._rejecting(topic):
             if msg.header.frame_id != self._params.world_frame:
-                self._store_candidates((msg, convert), None)
+                # Object-frame candidates describe the object: they never age.
+                self._checked_stamp(msg.header.stamp, ages=False)
+                self._store_candidates((msg, convert, topic), None)
                 return
-            stamp = msg_adapters.stamp_to_ns(msg.header.stamp)
-            pair = self._sync.add_candidates(stamp, (msg, convert))
+            stamp = self._checked_stamp(msg.header.stamp)
+            pair = self._sync.add_candidates(stamp, (msg, convert, topic))
             if pair is None:  # kept by the sync until a pose within sync_slop arrives
                 self._pending_world_candidates = stamp
                 return
             self._store_candidates(pair.candidates, pair.pose)
 
-    def _store_candidates(self, item: tuple[Any, Any], pose: Optional[Transform]) -> None:
-        msg, convert = item
+    def _store_candidates(self, item: tuple[Any, Any, str], pose: Optional[Transform]) -> None:
+        msg, convert, topic = item
         p = self._params
         self._pending_world_candidates = None
-        with self._rejecting('contact_candidates'):
+        try:
             contacts = convert(msg, world_frame=p.world_frame, object_frame=p.object_frame,
                                object_transform=pose, friction=p.friction_coefficient,
                                model=p.contact_model, torsional_friction=p.torsional_friction,
                                max_points=p.max_candidates)
-            self._planner.set_candidates(contacts, msg_adapters.stamp_to_ns(msg.header.stamp),
-                                         pose is not None)
-            self._worker.request(PlanKind.PLAN)
+        except RejectedInput as error:
+            self._count_rejection(error.reason_code, f'rejected ~/{topic}: {error}')
+            return
+        if len(contacts) < p.fingers:
+            # Kept: the plan is an empty ranking, which replaces any earlier target.
+            self._count_rejection('too_few_candidates', f'~/{topic}: {len(contacts)} '
+                                  f'candidates for {p.fingers} fingers: no grasp')
+        self._planner.set_candidates(contacts, msg_adapters.stamp_to_ns(msg.header.stamp),
+                                     pose is not None)
+        self._request(PlanKind.PLAN)
+
+    # The object model.
+
+    def _model_source_after(self, params: GraspPlannerParameters,
+                            changes: dict[str, Any]) -> Optional[ModelSource]:
+        """Return the model source once ``changes`` apply (the newest source wins)."""
+        current = self._model_source
+        if 'object_mesh' in changes:
+            if params.object_mesh:
+                return ModelSource('file', params.object_mesh)
+            return None if current is not None and current.kind == 'file' else current
+        return current
+
+    def _try_model(self, source: ModelSource, params: GraspPlannerParameters) -> str:
+        """Build and install the model of a source; return '' or why it failed."""
+        try:
+            model, notes = build_object_model(source, params)
+        except Exception as error:  # noqa: B902 - a bad mesh must never stop the node
+            return _reason(error)
+        self._log_mesh_notes(notes)
+        self._install_model(source, model)
+        return ''
+
+    def _install_model(self, source: Optional[ModelSource],
+                       model: Optional[ObjectModel]) -> None:
+        self._model_source = source
+        self._model_error = ''
+        self._planner.set_object_model(model)
+        if model is not None:
+            com = ', '.join(f'{x:.4g}' for x in model.center_of_mass)
+            self.get_logger().info(
+                f'object model from {model.source}: {len(model.faces)} triangles, mass '
+                f'{model.mass:.4g} kg, centre of mass ({com}) m, radius {model.radius:.4g} m')
+
+    def _log_mesh_notes(self, notes: list[str]) -> None:
+        for note in notes:
+            self.get_logger().warning(f'object mesh: {note}')
 
     # The worker thread: plan, then publish.
 
@@ -311,24 +545,39 @@ class GraspPlannerNode(Node):
         else:
             result = self._planner.plan(now)
         if result.status is PlanStatus.PLANNED:
-            self._publish(result)
-        elif result.reason not in ('no_object_pose', 'no_candidates'):
+            result = self._publish(result)
+        if result.status in FAULTS:
+            self.problems.count(result.reason)
+            self.get_logger().error(f'no new contact wrenches: {result.message}',
+                                    throttle_duration_sec=5.0)
+        elif result.status is not PlanStatus.PLANNED and result.reason not in WAITING:
             self.problems.count(result.reason)
             self.get_logger().warning(f'not planned: {result.message}',
                                       throttle_duration_sec=5.0)
         self._last_result = result
         return result
 
-    def _publish(self, result: PlanResult) -> None:
-        """Build every output of a result, then publish them; nothing if one is not finite."""
+    def _publish(self, result: PlanResult) -> PlanResult:
+        """
+        Build every output of a result, check them, then publish them while active.
+
+        Returns the result, or a FAILED one ('non_finite_output') when an output is not
+        finite: then nothing of the cycle is published.
+        """
         try:
             messages = self._messages(result)
         except ValueError as error:
-            self.problems.count('non_finite_output')
-            self.get_logger().error(f'not published: {error}', throttle_duration_sec=5.0)
-            return
-        for publisher, message in messages:
-            publisher.publish(message)
+            return PlanResult(PlanStatus.FAILED, message=f'not published: {error}',
+                              reason='non_finite_output', object_pose=result.object_pose,
+                              planning_time=result.planning_time)
+        with self._publish_lock:
+            if not self._active:
+                return result
+            for publisher, message in messages:
+                publisher.publish(message)
+            self._command_stamp_ns = result.stamp_ns if result.has_contact_wrenches else None
+            self._command_state = 'active' if result.has_contact_wrenches else 'none'
+        return result
 
     def _messages(self, result: PlanResult) -> list[tuple[Any, Any]]:
         assert result.object_pose is not None
@@ -359,6 +608,46 @@ class GraspPlannerNode(Node):
         messages += [(self._markers_pub, markers), (self._wrenches_pub, wrench_msg)]
         return messages
 
+    def _withdraw(self, reason: str) -> None:
+        """
+        Replace every latched output by an empty plan: no grasps and a 0 x 6 contact_wrenches.
+
+        The caller holds the publish lock. The header stamp is the clock's now.
+        """
+        if not self._active:
+            return
+        header = Header(stamp=ns_to_time(self.get_clock().now().nanoseconds),
+                        frame_id=self._params.world_frame)
+        empty = PoseArray(header=header)
+        for publisher, message in (
+                (self._ranked_pub, empty), (self._contacts_pub, empty),
+                (self._scores_pub, msg_adapters.scores_to_multiarray(
+                    [], np.zeros(0), {'force_feasible': np.zeros(0)})),
+                (self._markers_pub, msg_adapters.grasp_markers([], header,
+                                                               object_transform=None)),
+                (self._wrenches_pub, msg_adapters.contact_wrenches_to_multiarray(
+                    np.zeros((0, 6))))):
+            publisher.publish(message)
+        if self._command_stamp_ns is not None:
+            self.withdrawals.count(reason)
+        self._command_stamp_ns = None
+        self._command_state = f'withdrawn ({reason})'
+
+    def _check_command_age(self) -> None:
+        """Withdraw the contact wrenches once older than max_input_age (not at clock zero)."""
+        limit = self._params.max_input_age
+        now = self.get_clock().now().nanoseconds
+        with self._publish_lock:
+            stamp = self._command_stamp_ns
+            if stamp is None or now == 0 or limit <= 0.0 or now - stamp <= limit * _NS:
+                return
+            self._withdraw('stale')
+        self.get_logger().warning(
+            f'contact wrenches withdrawn: the last plan is {(now - stamp) / _NS:.3g} s old, '
+            f'more than max_input_age {limit:g} s, and no newer one succeeded')
+
+    # Diagnostics.
+
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now().nanoseconds
         header = Header(stamp=ns_to_time(now), frame_id='')
@@ -366,47 +655,88 @@ class GraspPlannerNode(Node):
 
     def _status(self, now_ns: int) -> dict[str, Any]:
         result = self._last_result
-        values: dict[str, Any] = {}
-        if result is None:
+        params = self._params
+        values: dict[str, Any] = {'state': 'active' if self._active else 'inactive'}
+        if not self._active:
+            level, message = 'warn', 'inactive: not planning or publishing'
+        elif result is None:
             level, message = 'warn', 'waiting for inputs'
         else:
             level, message = _level(result), result.message
+        if result is not None:
             values.update({'last_status': result.status.value,
+                           'last_reason': result.reason or 'none',
                            'last_planning_time_s': result.planning_time,
+                           'planning_timeout_s': params.planning_timeout,
                            'grasps': len(result.grasps),
+                           'combinations': result.combinations,
+                           'candidates_source': result.candidates_source or 'none',
                            'torque_scale': result.torque_scale})
+        with self._publish_lock:
+            command, stamp = self._command_state, self._command_stamp_ns
+        values['contact_wrenches'] = command
+        values['contact_wrenches_age_s'] = ('none' if stamp is None or now_ns == 0
+                                            else (now_ns - stamp) / _NS)
+        if self._active and command.startswith('withdrawn') and level == 'ok':
+            level = 'warn'
+        model = self._planner.object_model
+        mass, mass_source = object_mass_of(params, model)
+        values.update({'object_model': 'none' if model is None else model.source,
+                       'object_mass_kg': mass, 'object_mass_source': mass_source})
+        if self._model_error:
+            values['object_model_error'] = self._model_error
+            level = 'error' if level == 'error' else 'warn'
         for name, age in self._planner.input_ages(now_ns).items():
             values[f'age.{name}_s'] = 'none' if age is None else age
+        values.update({f'received.{k}': v for k, v in self.received.snapshot().items()})
+        values.update({f'planning.{k}': v for k, v in self._worker.stats().items()})
         values['rejected_total'] = self.rejections.total()
         values.update({f'rejected.{k}': v for k, v in self.rejections.snapshot().items()})
         values.update({f'problem.{k}': v for k, v in self.problems.snapshot().items()})
+        values.update({f'withdrawn.{k}': v for k, v in self.withdrawals.snapshot().items()})
         return {'name': f'{self.get_name()}: planning', 'hardware_id': self.get_name(),
                 'level': level, 'message': message, 'values': values}
 
 
 def _level(result: PlanResult) -> str:
-    if result.status in (PlanStatus.FAILED, PlanStatus.TIMEOUT):
+    if result.status in FAULTS:
         return 'error'
     if result.status is PlanStatus.PLANNED and result.has_contact_wrenches:
         return 'ok'
     return 'warn'
 
 
-def main(args: Optional[list[str]] = None) -> None:
-    """Run the grasp_planner node on a multi-threaded executor until shut down."""
-    rclpy.init(args=args)
-    node = None
+def _reason(error: BaseException) -> str:
+    """Return an exception as one line; the type name unless it is one of ours."""
+    text = ' '.join(str(error).split())
+    return text if isinstance(error, ValueError) else f'{type(error).__name__}: {text}'
+
+
+def spin(node: Node) -> None:
+    """Spin a node on a 4-thread MultiThreadedExecutor until shut down, then destroy it."""
     try:
-        node = GraspPlannerNode()
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown()
+
+
+def main(args: Optional[list[str]] = None) -> None:
+    """Run the grasp_planner node on a multi-threaded executor until shut down."""
+    rclpy.init(args=args)
+    try:
+        node = GraspPlannerNode()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return
+    except BaseException:
+        rclpy.try_shutdown()
+        raise
+    spin(node)
 
 
 if __name__ == '__main__':
