@@ -30,13 +30,12 @@ import tempfile
 import threading
 from typing import Any, Optional, Protocol, Sequence
 
-import numpy as np
-from scipy.optimize import linear_sum_assignment
-
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.errors import GraspPlannerError, InvalidInputError
 from grasp_planner.core.robust import RobustQuality
+import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 #: ``schema`` field of a bandit state file.
 STATE_SCHEMA = 'grasp_planner.bandit'

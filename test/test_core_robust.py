@@ -7,7 +7,6 @@ from grasp_factories import antipodal_pair, planar_pair, tripod
 from grasp_planner.core import Contact, ContactModel, Grasp, InvalidInputError
 from grasp_planner.core import robust
 from grasp_planner.core.quality import evaluate_grasp, GraspQuality
-from grasp_planner.core.search import rank_grasps
 from grasp_planner.core.robust import (
     grasp_seed,
     perturbed_grasps,
@@ -17,6 +16,7 @@ from grasp_planner.core.robust import (
     Uncertainty,
     wilson_interval,
 )
+from grasp_planner.core.search import rank_grasps
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation

@@ -18,7 +18,7 @@ import rclpy
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import Bool
-from test_node import Harness, wait_until, WAIT
+from test_node import Harness, WAIT, wait_until
 
 TORQUE_SCALE = 20.0
 ROBUST = {'planning_timeout': 60.0, 'torque_scale': TORQUE_SCALE, 'robust_samples': 8,

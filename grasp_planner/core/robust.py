@@ -44,14 +44,13 @@ from dataclasses import dataclass, field, fields
 import math
 from typing import Literal, Sequence, TYPE_CHECKING
 
-import numpy as np
-from scipy.spatial import ConvexHull, QhullError
-
 from grasp_planner.core._typing import BoolArray, FloatArray
 from grasp_planner.core.contact import Contact, ContactModel, Grasp
 from grasp_planner.core.errors import InvalidInputError, SolverError
 from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_grasp, GraspQuality
 from grasp_planner.core.wrench import check_cone_edges, primitive_wrenches
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 if TYPE_CHECKING:
     from grasp_planner.core.search import RankedGrasp
