@@ -388,6 +388,8 @@ class GraspPlannerNode(Node):
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters if p.name in SPECS}
+        if not changes:
+            return SetParametersResult(successful=True)
         try:
             candidate = from_values({**self._current_values(), **changes})
         except InvalidParameterError as error:
@@ -403,7 +405,9 @@ class GraspPlannerNode(Node):
                     return SetParametersResult(successful=False,
                                                reason=f'object_mesh: {_reason(error)}')
                 self._log_mesh_notes(notes)
-            self._pending_model = (candidate, source, model)
+            # Installed after the set when the mesh path changed or a model was rebuilt.
+            if 'object_mesh' in changes or model is not None:
+                self._pending_model = (candidate, source, model)
         return SetParametersResult(successful=True)
 
     def _on_parameters_set(self, parameters: list[Parameter]) -> None:
