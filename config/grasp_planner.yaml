@@ -23,8 +23,9 @@ grasp_planner:
     # Edges of the pyramidal friction cone in the quality metrics (force optimization uses the
     # exact cones). ([3, 64])
     cone_edges: 8
-    # lambda [1/m] multiplying torques in the quality metrics; 0 = 1 / (largest distance of a
-    # candidate to the centre of mass). ([0, 1e6])
+    # lambda [1/m] multiplying torques in the quality metrics; 0 = 1 / the object model radius,
+    # or without a model 1 / (largest distance of a candidate to the centre of mass). ([0,
+    # 1e6])
     torque_scale: 0.0
     # Ranking metric: epsilon (largest ball in the wrench hull) or volume (of the hull), or
     # under the noise model: p_force_closure (probability of force closure) or robust_epsilon
@@ -37,9 +38,10 @@ grasp_planner:
     force_objective: 'min_max_force'
     # Upper bound on every contact normal force [N]; 0 = unbounded. ([0, 1e6])
     max_normal_force: 0.0
-    # Object mass [kg]; its weight (g = 9.80665 m/s^2 along -z of world_frame) is the external
-    # wrench until one arrives on ~/external_wrench. ([0, 10000])
-    object_mass: 0.5
+    # Object mass [kg]; 0 = from the object model (object_density x the volume of its
+    # watertight mesh), or 0.5 kg without a model. Its weight (g = 9.80665 m/s^2 along -z of
+    # world_frame) is the external wrench until one arrives on ~/external_wrench. ([0, 10000])
+    object_mass: 0.0
     # Largest accepted number of candidates in one message; a larger message is rejected
     # (counted as too_many_points). ([1, 1024])
     max_candidates: 64
@@ -48,14 +50,30 @@ grasp_planner:
     # Largest stamp difference [s] between world-frame candidates and the object pose used to
     # bring them to the object frame. ([0, 10])
     sync_slop: 0.1
-    # Largest age [s] of the object pose, world-frame candidates and external wrench when
-    # planning; 0 = no check (also skipped while the clock is zero). ([0, 3600])
+    # Largest age [s] of the object pose, world-frame candidates and external wrench on arrival
+    # and when planning (stamps as far in the future are refused too), and of the last contact
+    # wrenches, withdrawn once older; 0 = no check (also skipped while the clock is zero). ([0,
+    # 3600])
     max_input_age: 1.0
-    # Largest planning time [s]; a slower plan is discarded, counted, and the plan service
-    # reports the timeout. ([0.001, 3600])
+    # Largest planning time [s]; a slower plan is discarded (no new outputs, diagnostics ERROR
+    # with the timing), and the plan service reports the timeout. ([0.001, 3600])
     planning_timeout: 1.0
-    # Path of the object mesh (centre of mass, size); accepted and stored, not yet loaded.
+    # Path of the object mesh (STL, OBJ or PLY; meters, object frame), loaded at start and on a
+    # change: it gives the centre of mass, the mass and the size, and candidates until some
+    # arrive; empty = no mesh file.
     object_mesh: ''
+    # Density [kg/m^3] of the object model; its mass is object_density x the mesh volume when
+    # object_mass is 0. ([0.001, 100000])
+    object_density: 1000.0
+    # Candidates sampled on the object model while none arrived on a topic (antipodal pairs for
+    # two fingers, area-uniform points otherwise); 0 = none. ([0, 1024])
+    mesh_candidates: 24
+    # Seed of the candidate sampling on the object model (same seed, same candidates). ([0,
+    # 2147483647])
+    mesh_seed: 0
+    # Largest number of candidate combinations C(candidates, fingers) a plan may search; a
+    # larger candidate set is not planned (counted as too_many_combinations). ([1, 1000000000])
+    max_combinations: 50000
     # Noise model: standard deviation [m] of each contact position, per axis (robust metrics
     # and bandit priors). ([0, 1])
     position_std: 0.002

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from concurrent.futures import CancelledError
 from contextlib import contextmanager
+import json
 import threading
 from typing import Any, Callable, Iterator, Optional
 
@@ -100,6 +101,11 @@ FAULTS = (PlanStatus.FAILED, PlanStatus.TIMEOUT, PlanStatus.FORCE_INFEASIBLE,
           PlanStatus.TOO_MANY_COMBINATIONS)
 #: Reasons of not planning that are normal while waiting (not counted as problems).
 WAITING = ('no_object_pose', 'no_candidates')
+#: Input topics counted in the ~/status reply (docs/replay.md), and the outputs.
+INPUT_TOPICS = ('object_pose', 'contact_candidates', 'contact_candidates_cloud',
+                'external_wrench', 'grasp_outcome', 'object_mesh')
+OUTPUT_TOPICS = ('ranked_grasps', 'grasp_contacts', 'grasp_scores', 'contact_wrenches',
+                 'markers', 'diagnostics')
 #: Identity transform: keeps an external wrench in the frame it came in (the planner rotates a
 #: world-frame wrench with the pose current at planning time).
 _IDENTITY = Transform.identity()
@@ -152,6 +158,7 @@ class GraspPlannerNode(Node):
         self.problems = EventCounter()
         self.withdrawals = EventCounter()
         self.received = EventCounter()
+        self.published = EventCounter()
         self._params = GraspPlannerParameters()
         self._configured = False
         self._active = False
@@ -269,21 +276,24 @@ class GraspPlannerNode(Node):
         # subscriptions and parameter services keep running.
         self._own(self.destroy_service, self.create_service(
             Trigger, '~/plan', self._on_plan, callback_group=ReentrantCallbackGroup()))
+        self._own(self.destroy_service, self.create_service(Trigger, '~/status',
+                                                            self._on_status))
         timers = MutuallyExclusiveCallbackGroup()
-        self._own(self.destroy_timer, self.create_timer(
-            self._diagnostics_period, self._publish_diagnostics, callback_group=timers))
-        self._own(self.destroy_timer, self.create_timer(
-            self._command_check_period, self._check_command_age, callback_group=timers))
+        self._timers = [self._own(self.destroy_timer, self.create_timer(
+            period, callback, callback_group=timers)) for period, callback in (
+                (self._diagnostics_period, self._publish_diagnostics),
+                (self._command_check_period, self._check_command_age))]
         self._worker: PlanningWorker[PlanResult] = PlanningWorker(self._run_job)
         self._worker.start()
         self._configured = True
         return self._model_error
 
-    def _activate(self) -> None:
-        """Start planning and publishing, at once on the latest inputs."""
+    def _activate(self, plan_now: bool = False) -> None:
+        """Start planning and publishing; with ``plan_now``, plan on the latest inputs."""
         with self._publish_lock:
             self._active = True
-        self._worker.request(PlanKind.PLAN)
+        if plan_now:
+            self._worker.request(PlanKind.PLAN)
 
     def _deactivate(self) -> None:
         """Withdraw the outputs (an empty plan), then stop planning and publishing."""
@@ -356,17 +366,17 @@ class GraspPlannerNode(Node):
             self._request(PlanKind.PLAN)
 
     def _on_grasp_outcome(self, msg: Bool) -> None:
-        self.received.count('grasp_outcome')
-        try:
-            status = self._planner.record_outcome(bool(msg.data))
-        except BanditStateError as error:
-            self.problems.count('bandit_state_write')
-            self.get_logger().error(f'grasp outcome kept in memory only: {error}')
-            status = 'recorded'
-        if status == 'recorded':
-            self._request(PlanKind.PLAN)  # the bandit chooses anew
-        else:
-            self.rejections.count(f'grasp_outcome_{status}')
+        with self._rejecting('grasp_outcome'):
+            try:
+                status = self._planner.record_outcome(bool(msg.data))
+            except BanditStateError as error:
+                self.problems.count('bandit_state_write')
+                self.get_logger().error(f'grasp outcome kept in memory only: {error}')
+                status = 'recorded'
+            if status == 'recorded':
+                self._request(PlanKind.PLAN)  # the bandit chooses anew
+            else:
+                self.rejections.count(f'grasp_outcome_{status}')
 
     def _on_plan(self, request: Trigger.Request,
                  response: Trigger.Response) -> Trigger.Response:
@@ -384,6 +394,21 @@ class GraspPlannerNode(Node):
             return response
         response.success = result.status is PlanStatus.PLANNED
         response.message = result.message
+        return response
+
+    def _on_status(self, request: Trigger.Request,
+                   response: Trigger.Response) -> Trigger.Response:
+        """Answer the replay handshake (docs/replay.md): counters, busy, timers due."""
+        received = self.received.snapshot()
+        busy = not self.planning_idle  # after the received counts: their plans are requested
+        published = self.published.snapshot()
+        due = [t.time_until_next_call() for t in self._timers]
+        response.success = True
+        response.message = json.dumps({
+            'now_ns': self.get_clock().now().nanoseconds,
+            'received': {t: received.get(t, 0) for t in INPUT_TOPICS},
+            'published': {t: published.get(t, 0) for t in OUTPUT_TOPICS},
+            'busy': busy, 'diagnostics_due': any(d is not None and d <= 0 for d in due)})
         return response
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -440,12 +465,13 @@ class GraspPlannerNode(Node):
 
     @contextmanager
     def _rejecting(self, topic: str) -> Iterator[None]:
-        """Count the message; count and log a RejectedInput instead of propagating it."""
-        self.received.count(topic)
+        """Count and log a RejectedInput instead of propagating it; then count the message."""
         try:
             yield
         except RejectedInput as error:
             self._count_rejection(error.reason_code, f'rejected ~/{topic}: {error}')
+        finally:
+            self.received.count(topic)
 
     def _checked_stamp(self, stamp: Any, ages: bool = True) -> int:
         """
@@ -578,7 +604,7 @@ class GraspPlannerNode(Node):
             if not self._active:
                 return result
             for publisher, message in messages:
-                publisher.publish(message)
+                self._publish_one(publisher, message)
             self._command_stamp_ns = result.stamp_ns if result.has_contact_wrenches else None
             self._command_state = 'active' if result.has_contact_wrenches else 'none'
         return result
@@ -631,11 +657,15 @@ class GraspPlannerNode(Node):
                                                                object_transform=None)),
                 (self._wrenches_pub, msg_adapters.contact_wrenches_to_multiarray(
                     np.zeros((0, 6))))):
-            publisher.publish(message)
+            self._publish_one(publisher, message)
         if self._command_stamp_ns is not None:
             self.withdrawals.count(reason)
         self._command_stamp_ns = None
         self._command_state = f'withdrawn ({reason})'
+
+    def _publish_one(self, publisher: Any, message: Any) -> None:
+        publisher.publish(message)
+        self.published.count(publisher.topic_name.rsplit('/', 1)[-1])
 
     def _check_command_age(self) -> None:
         """Withdraw the contact wrenches once older than max_input_age (not at clock zero)."""
@@ -655,7 +685,8 @@ class GraspPlannerNode(Node):
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now().nanoseconds
         header = Header(stamp=ns_to_time(now), frame_id='')
-        self._diagnostics_pub.publish(msg_adapters.diagnostic_array(self._status(now), header))
+        self._publish_one(self._diagnostics_pub,
+                          msg_adapters.diagnostic_array(self._status(now), header))
 
     def _status(self, now_ns: int) -> dict[str, Any]:
         result = self._last_result

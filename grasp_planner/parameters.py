@@ -134,6 +134,14 @@ def fingers_within_max_candidates(params: GraspPlannerParameters) -> str:
     return ''
 
 
+def mesh_candidates_within_max_candidates(params: GraspPlannerParameters) -> str:
+    """Require mesh_candidates <= max_candidates (the same bound as for topic candidates)."""
+    if params.mesh_candidates > params.max_candidates:
+        return (f'mesh_candidates: {params.mesh_candidates} exceeds max_candidates '
+                f'{params.max_candidates}')
+    return ''
+
+
 def sync_slop_within_max_input_age(params: GraspPlannerParameters) -> str:
     """Require sync_slop <= max_input_age unless max_input_age is 0."""
     if params.max_input_age > 0.0 and params.sync_slop > params.max_input_age:
@@ -177,8 +185,9 @@ class GraspPlannerParameters:
         8, 'Edges of the pyramidal friction cone in the quality metrics (force optimization '
         'uses the exact cones).', bounds=(3, 64))
     torque_scale: float = parameter(
-        0.0, 'lambda [1/m] multiplying torques in the quality metrics; 0 = 1 / (largest '
-        'distance of a candidate to the centre of mass).', bounds=(0.0, 1.0e6))
+        0.0, 'lambda [1/m] multiplying torques in the quality metrics; 0 = 1 / the object '
+        'model radius, or without a model 1 / (largest distance of a candidate to the centre '
+        'of mass).', bounds=(0.0, 1.0e6))
     quality_metric: str = parameter(
         'epsilon', 'Ranking metric: epsilon (largest ball in the wrench hull) or volume (of '
         'the hull), or under the noise model: p_force_closure (probability of force closure) '
@@ -191,8 +200,10 @@ class GraspPlannerParameters:
         0.0, 'Upper bound on every contact normal force [N]; 0 = unbounded.',
         bounds=(0.0, 1.0e6))
     object_mass: float = parameter(
-        0.5, 'Object mass [kg]; its weight (g = 9.80665 m/s^2 along -z of world_frame) is '
-        'the external wrench until one arrives on ~/external_wrench.', bounds=(0.0, 1.0e4))
+        0.0, 'Object mass [kg]; 0 = from the object model (object_density x the volume of '
+        'its watertight mesh), or 0.5 kg without a model. Its weight (g = 9.80665 m/s^2 '
+        'along -z of world_frame) is the external wrench until one arrives on '
+        '~/external_wrench.', bounds=(0.0, 1.0e4))
     max_candidates: int = parameter(
         64, 'Largest accepted number of candidates in one message; a larger message is '
         'rejected (counted as too_many_points).', bounds=(1, 1024))
@@ -204,14 +215,31 @@ class GraspPlannerParameters:
         validators=[sync_slop_within_max_input_age])
     max_input_age: float = parameter(
         1.0, 'Largest age [s] of the object pose, world-frame candidates and external wrench '
-        'when planning; 0 = no check (also skipped while the clock is zero).',
-        bounds=(0.0, 3600.0))
+        'on arrival and when planning (stamps as far in the future are refused too), and of '
+        'the last contact wrenches, withdrawn once older; 0 = no check (also skipped while '
+        'the clock is zero).', bounds=(0.0, 3600.0))
     planning_timeout: float = parameter(
-        1.0, 'Largest planning time [s]; a slower plan is discarded, counted, and the plan '
-        'service reports the timeout.', bounds=(0.001, 3600.0))
+        1.0, 'Largest planning time [s]; a slower plan is discarded (no new outputs, '
+        'diagnostics ERROR with the timing), and the plan service reports the timeout.',
+        bounds=(0.001, 3600.0))
     object_mesh: str = parameter(
-        '', 'Path of the object mesh (centre of mass, size); accepted and stored, not yet '
-        'loaded.')
+        '', 'Path of the object mesh (STL, OBJ or PLY; meters, object frame), loaded at start '
+        'and on a change: it gives the centre of mass, the mass and the size, and candidates '
+        'until some arrive; empty = no mesh file.')
+    object_density: float = parameter(
+        1000.0, 'Density [kg/m^3] of the object model; its mass is object_density x the mesh '
+        'volume when object_mass is 0.', bounds=(0.001, 1.0e5))
+    mesh_candidates: int = parameter(
+        24, 'Candidates sampled on the object model while none arrived on a topic (antipodal '
+        'pairs for two fingers, area-uniform points otherwise); 0 = none.', bounds=(0, 1024),
+        validators=[mesh_candidates_within_max_candidates])
+    mesh_seed: int = parameter(
+        0, 'Seed of the candidate sampling on the object model (same seed, same '
+        'candidates).', bounds=(0, 2 ** 31 - 1))
+    max_combinations: int = parameter(
+        50000, 'Largest number of candidate combinations C(candidates, fingers) a plan may '
+        'search; a larger candidate set is not planned (counted as too_many_combinations).',
+        bounds=(1, 10 ** 9))
     position_std: float = parameter(
         0.002, 'Noise model: standard deviation [m] of each contact position, per axis '
         '(robust metrics and bandit priors).', bounds=(0.0, 1.0))

@@ -6,8 +6,16 @@ external wrench) and the parameter snapshot, and turns them into a :class:`PlanR
 force-closure grasps ranked by the core, each with its grasp frame and its contact force
 solution. It keeps a :class:`~grasp_planner.core.ForceOptimizer` per ranked grasp, so a new
 external wrench is answered by :meth:`GraspPlanner.reoptimize` without re-ranking, and it
-caches the ranking, which depends on the candidates and the ranking parameters only (not on
-the object pose: candidates live in the object frame).
+caches the ranking, which depends on the candidates, the object model and the ranking
+parameters only (not on the object pose: candidates live in the object frame).
+
+An object model (:class:`~grasp_planner.core.mesh.ObjectModel`, from a mesh) gives the centre
+of mass, the mass (when ``object_mass`` is 0) and the torque scale (when ``torque_scale`` is
+0), and candidates sampled on its surface until candidates arrive from a topic.
+
+Work is bounded before the search: at most ``max_combinations`` combinations
+``C(candidates, fingers)``; a plan that took longer than ``planning_timeout`` (the search
+cannot be interrupted) is discarded, as is one whose best grasp has no feasible contact forces.
 
 :class:`PlanningWorker` runs planning jobs on one background thread from a one-slot mailbox,
 so the ROS executor never waits for a plan and newer requests supersede queued ones.
@@ -22,9 +30,11 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 import enum
 import logging
+import math
 import threading
 import time
 from typing import Any, Callable, Generic, Optional, Sequence, TypeVar, Union
+import warnings
 
 from grasp_planner.bandit import BanditSession, GraspBandit
 from grasp_planner.core import (
@@ -38,6 +48,14 @@ from grasp_planner.core import (
 )
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.frames import grasp_frame
+from grasp_planner.core.mesh import (
+    load_object_model,
+    MeshWarning,
+    object_model_from_arrays,
+    ObjectModel,
+    sample_antipodal_pairs,
+    sample_surface_contacts,
+)
 from grasp_planner.core.robust import (
     ROBUST_METRICS,
     robust_rerank,
@@ -49,6 +67,10 @@ import numpy as np
 
 #: Standard gravity [m/s^2], along -z of world_frame.
 STANDARD_GRAVITY = 9.80665
+#: Mass [kg] of the object when object_mass is 0 and no object model gives one.
+DEFAULT_OBJECT_MASS = 0.5
+#: Surface points tried per wanted antipodal pair when sampling candidates on a model.
+ANTIPODAL_ATTEMPTS_PER_PAIR = 20
 #: Columns of ``~/grasp_scores`` after the five of DESIGN.md section 4.
 EXTRA_SCORE_COLUMNS = ('force_feasible',)
 #: Columns of ``~/grasp_scores`` after those, when the grasps were evaluated under the noise
@@ -85,6 +107,10 @@ class PlanStatus(str, enum.Enum):
     TIMEOUT = 'timeout'
     #: The core raised (a solver or qhull failure); the message says what.
     FAILED = 'failed'
+    #: The best grasp's force optimization is infeasible or failed: no contact wrenches.
+    FORCE_INFEASIBLE = 'force_infeasible'
+    #: C(candidates, fingers) exceeds max_combinations: not searched (bounded work).
+    TOO_MANY_COMBINATIONS = 'too_many_combinations'
 
 
 class PlanKind(str, enum.Enum):
@@ -118,14 +144,16 @@ class CandidateSet:
 
     contacts : the candidates (their contact parameters are replaced by the node's parameters
         when planning)
-    stamp_ns : header stamp [ns]
+    stamp_ns : header stamp [ns] (0 for candidates sampled on the object model)
     in_world_frame : True when they arrived in world_frame (then they are subject to the input
         age check; object-frame candidates describe the object and never age)
+    source : 'topic' (a candidate message) or 'object_model' (sampled on the mesh)
     """
 
     contacts: tuple[Contact, ...]
     stamp_ns: int
     in_world_frame: bool
+    source: str = 'topic'
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,6 +216,9 @@ class PlanResult:
     torque_scale : lambda [1/m] used by the quality metrics
     planning_time : wall time of the cycle [s]
     reason : a snake_case counter key for a result that is not PLANNED, '' otherwise
+    object_mass : the mass [kg] whose weight the plan holds (when no external wrench arrived)
+    candidates_source : 'topic' or 'object_model', '' before there are candidates
+    combinations : C(candidates, fingers), the search's size
     """
 
     status: PlanStatus
@@ -200,6 +231,9 @@ class PlanResult:
     torque_scale: float = 0.0
     planning_time: float = 0.0
     reason: str = ''
+    object_mass: float = 0.0
+    candidates_source: str = ''
+    combinations: int = 0
 
     @property
     def best(self) -> Optional[PlannedGrasp]:
@@ -228,14 +262,32 @@ class PlanResult:
                          for g in self.grasps])
 
 
+def object_mass_of(params: GraspPlannerParameters,
+                   model: Optional[ObjectModel]) -> tuple[float, str]:
+    """
+    Return the object's mass [kg] and where it comes from.
+
+    ``object_mass`` when > 0 ('parameter'); else the object model's mass ('object_model', which
+    is object_density x its volume, or object_mass when that was given to the model); else
+    :data:`DEFAULT_OBJECT_MASS` ('default').
+    """
+    if params.object_mass > 0.0:
+        return params.object_mass, 'parameter'
+    if model is not None:
+        return model.mass, 'object_model'
+    return DEFAULT_OBJECT_MASS, 'default'
+
+
 def external_wrench_in_object_frame(params: GraspPlannerParameters, pose: ObjectPose,
-                                    external: Optional[ExternalWrench]) -> FloatArray:
+                                    external: Optional[ExternalWrench],
+                                    mass: Optional[float] = None) -> FloatArray:
     """
     Return the external wrench on the object about its centre of mass, object frame.
 
-    Without an external wrench it is the weight ``object_mass * g`` along -z of world_frame
-    (no torque about the centre of mass). A world-frame wrench is rotated into the object
-    frame with the current pose (force and torque are free vectors about the centre of mass).
+    Without an external wrench it is the weight ``mass * g`` along -z of world_frame (no
+    torque about the centre of mass; ``mass`` defaults to :func:`object_mass_of` without a
+    model). A world-frame wrench is rotated into the object frame with the current pose (force
+    and torque are free vectors about the centre of mass).
 
     Returns
     -------
@@ -243,7 +295,9 @@ def external_wrench_in_object_frame(params: GraspPlannerParameters, pose: Object
 
     """
     if external is None:
-        weight = np.array([0.0, 0.0, -params.object_mass * STANDARD_GRAVITY])
+        if mass is None:
+            mass = object_mass_of(params, None)[0]
+        weight = np.array([0.0, 0.0, -mass * STANDARD_GRAVITY])
         return np.concatenate([pose.rotation.T @ weight, np.zeros(3)])
     if external.in_world_frame:
         return np.concatenate([pose.rotation.T @ external.wrench[:3],
@@ -255,8 +309,8 @@ def automatic_torque_scale(contacts: Sequence[Contact], center_of_mass: FloatArr
     """
     Return 1 / (largest distance of a contact to the centre of mass) [1/m], 1.0 if zero.
 
-    The candidates stand in for the object's size until meshes give one (the torque scale
-    parameter's value 0).
+    The candidates stand in for the object's size when there is no object model (the torque
+    scale parameter's value 0).
     """
     if not contacts:
         return 1.0
@@ -271,6 +325,77 @@ def contacts_with_parameters(contacts: Sequence[Contact],
     return tuple(Contact(c.position, c.normal, params.friction_coefficient,
                          params.contact_model, params.torsional_friction, c.tangent)
                  for c in contacts)
+
+
+#: Parameters an object model is built from (besides its mesh).
+MODEL_PARAMETERS = ('object_mesh', 'object_density', 'object_mass')
+
+
+@dataclass(frozen=True, eq=False)
+class ModelSource:
+    """
+    Where an object model comes from: a mesh file or the arrays of a mesh message.
+
+    kind : 'file' or 'message'
+    label : the path, or the topic name for messages
+    vertices, faces : (V, 3) float [m] and (F, 3) int, for messages (None for files)
+    """
+
+    kind: str
+    label: str
+    vertices: Optional[FloatArray] = None
+    faces: Optional[Any] = None
+
+
+def build_object_model(source: ModelSource,
+                       params: GraspPlannerParameters) -> tuple[ObjectModel, list[str]]:
+    """
+    Load or build the object model of a source with the mass parameters.
+
+    The mass is ``object_mass`` when > 0, else ``object_density`` x the volume (a mesh that is
+    not watertight has no volume and then needs ``object_mass``).
+
+    Returns
+    -------
+    the model and the texts of the :class:`~grasp_planner.core.mesh.MeshWarning` s it raised
+
+    Raises
+    ------
+    GraspPlannerError
+        (InvalidInputError) naming the file or message and the reason.
+
+    """
+    mass = params.object_mass if params.object_mass > 0.0 else None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always', MeshWarning)
+        if source.kind == 'file':
+            model = load_object_model(source.label, density=params.object_density, mass=mass)
+        else:
+            model = object_model_from_arrays(source.vertices, source.faces,
+                                             density=params.object_density, mass=mass,
+                                             source=source.label)
+    notes = [str(w.message) for w in caught if issubclass(w.category, MeshWarning)]
+    return model, notes
+
+
+def sample_model_candidates(model: ObjectModel,
+                            params: GraspPlannerParameters) -> tuple[Contact, ...]:
+    """
+    Return ``mesh_candidates`` candidates sampled on an object model, object frame.
+
+    For two fingers, antipodal pairs (``mesh_candidates // 2`` of them, each pair's contacts
+    adjacent, at most :data:`ANTIPODAL_ATTEMPTS_PER_PAIR` surface points tried per pair, so
+    fewer may come back); otherwise area-uniform surface points. Same seed, same candidates.
+    Contact parameters are those of ``params`` (they are applied again when planning).
+    """
+    count = params.mesh_candidates
+    if params.fingers == 2:
+        pairs = sample_antipodal_pairs(
+            model, count // 2, seed=params.mesh_seed, friction=params.friction_coefficient,
+            max_attempts=max(256, ANTIPODAL_ATTEMPTS_PER_PAIR * (count // 2)))
+        return tuple(contact for pair in pairs for contact in pair)
+    return tuple(sample_surface_contacts(model, count, seed=params.mesh_seed,
+                                         friction=params.friction_coefficient))
 
 
 def uncertainty_of(params: GraspPlannerParameters) -> Uncertainty:
@@ -301,6 +426,15 @@ class _Ranking:
     torque_scale: float
 
 
+@dataclass(frozen=True, eq=False)
+class _ModelCandidates:
+    """Candidates sampled on one object model for one sampling key."""
+
+    model: ObjectModel
+    key: tuple[object, ...]
+    candidates: CandidateSet
+
+
 class GraspPlanner:
     """
     Latest inputs and parameters, and the planning logic of the node (no ROS).
@@ -308,8 +442,8 @@ class GraspPlanner:
     Parameters
     ----------
     params : the parameter snapshot
-    center_of_mass : (3,) float [m] in the object frame; the object-frame origin by default
-        (a mesh gives another one in a later version)
+    center_of_mass : (3,) float [m] in the object frame without an object model; the
+        object-frame origin by default (an object model gives its own)
     bandit_seed : seed of the bandit's Thompson draws; None draws one from the OS
 
     Setters and :meth:`plan` may be called from different threads: inputs are guarded by a
@@ -332,6 +466,8 @@ class GraspPlanner:
         self._last: Optional[PlanResult] = None
         self._last_inputs: tuple[object, ...] = ()
         self._best_index = 0
+        self._model: Optional[ObjectModel] = None
+        self._model_candidates: Optional[_ModelCandidates] = None
         self._bandit_seed = bandit_seed
         self._bandit: Optional[BanditSession] = None
 
@@ -342,8 +478,19 @@ class GraspPlanner:
 
     @property
     def center_of_mass(self) -> FloatArray:
-        """(3,) float [m], centre of mass in the object frame."""
-        return self._center_of_mass
+        """(3,) float [m], centre of mass in the object frame (the object model's, if any)."""
+        model = self._model
+        return self._center_of_mass if model is None else model.center_of_mass
+
+    @property
+    def object_model(self) -> Optional[ObjectModel]:
+        """The object model, None without one."""
+        return self._model
+
+    def set_object_model(self, model: Optional[ObjectModel]) -> None:
+        """Replace the object model (None removes it); the next plan ranks anew."""
+        with self._lock:
+            self._model = model
 
     def bandit(self) -> BanditSession:
         """
@@ -421,9 +568,36 @@ class GraspPlanner:
                 for name, value in inputs.items()}
 
     def _inputs(self) -> tuple[GraspPlannerParameters, Optional[ObjectPose],
-                               Optional[CandidateSet], Optional[ExternalWrench]]:
+                               Optional[CandidateSet], Optional[ExternalWrench],
+                               Optional[ObjectModel]]:
         with self._lock:
-            return self._params, self._pose, self._candidates, self._external
+            return self._params, self._pose, self._candidates, self._external, self._model
+
+    def _candidate_set(self, params: GraspPlannerParameters, topic: Optional[CandidateSet],
+                       model: Optional[ObjectModel]) -> Optional[CandidateSet]:
+        """Return the topic candidates, else those sampled on the model (cached), else None."""
+        if topic is not None or model is None or params.mesh_candidates == 0:
+            return topic
+        two = params.fingers == 2
+        key = (params.mesh_candidates, params.mesh_seed, two,
+               params.friction_coefficient if two else None)
+        cached = self._model_candidates
+        if cached is not None and cached.model is model and cached.key == key:
+            return cached.candidates
+        candidates = CandidateSet(sample_model_candidates(model, params), 0, False,
+                                  'object_model')
+        self._model_candidates = _ModelCandidates(model, key, candidates)
+        return candidates
+
+    def _inputs_and_candidates(self) -> tuple[
+            GraspPlannerParameters, Optional[ObjectPose], Optional[CandidateSet],
+            Optional[ExternalWrench], Optional[ObjectModel], str]:
+        """Return the latest inputs with the candidates to plan on, and an error or ''."""
+        params, pose, topic, external, model = self._inputs()
+        try:
+            return params, pose, self._candidate_set(params, topic, model), external, model, ''
+        except GraspPlannerError as error:
+            return params, pose, None, external, model, str(error)
 
     def plan(self, now_ns: int) -> PlanResult:
         """
@@ -441,13 +615,18 @@ class GraspPlanner:
 
         """
         with self._plan_lock:
+            # Sampling candidates on a new object model is done once, outside the timing.
+            params, pose, candidates, external, model, error = self._inputs_and_candidates()
             start = time.perf_counter()
-            params, pose, candidates, external = self._inputs()
-            result = self._plan(params, pose, candidates, external, now_ns, start)
+            if error:
+                return self._not_planned(PlanStatus.FAILED, 'model_sampling', start, pose,
+                                         f'sampling candidates on the object model failed: '
+                                         f'{error}')
+            result = self._plan(params, pose, candidates, external, model, now_ns, start)
             result = replace(result, planning_time=time.perf_counter() - start)
             if result.status is PlanStatus.PLANNED:
                 self._last = result
-                self._last_inputs = (params, pose, candidates)
+                self._last_inputs = (params, pose, candidates, model)
             return result
 
     def reoptimize(self, now_ns: int) -> PlanResult:
@@ -464,35 +643,46 @@ class GraspPlanner:
 
         """
         with self._plan_lock:
-            params, pose, candidates, external = self._inputs()
+            params, pose, candidates, external, model, _ = self._inputs_and_candidates()
             last, ranking = self._last, self._ranking
             if (last is None or pose is None or ranking is None or not last.grasps
-                    or (params, pose, candidates) != self._last_inputs
+                    or (params, pose, candidates, model) != self._last_inputs
                     or len(ranking.optimizers) != len(last.grasps)):
                 return self.plan(now_ns)
             start = time.perf_counter()
             stale = self._stale_reason(params, pose, candidates, external, now_ns)
             if stale:
                 return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose)
-            applied = -external_wrench_in_object_frame(params, pose, external)
+            mass = object_mass_of(params, model)[0]
+            applied = -external_wrench_in_object_frame(params, pose, external, mass)
             try:
                 solution = ranking.optimizers[self._best_index].solve(applied)
             except GraspPlannerError as error:
                 return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
                                          f'force optimization failed: {error}')
+            if not solution.ok:
+                return self._infeasible(solution, start, pose)
             best = replace(last.grasps[0], force=solution)
             result = replace(last, kind=PlanKind.REOPTIMIZE, grasps=(best,) + last.grasps[1:],
                              stamp_ns=self._stamp(pose, candidates, external, now_ns),
-                             applied_wrench=applied,
+                             applied_wrench=applied, object_mass=mass,
                              message=self._message(best, len(last.grasps)),
                              planning_time=time.perf_counter() - start)
             self._last = result
             return result
 
     def _not_planned(self, status: PlanStatus, reason: str, start: float,
-                     pose: Optional[ObjectPose], message: str = '') -> PlanResult:
+                     pose: Optional[ObjectPose], message: str = '', **extra: Any) -> PlanResult:
         return PlanResult(status, message=message or reason.replace('_', ' '), reason=reason,
-                          object_pose=pose, planning_time=time.perf_counter() - start)
+                          object_pose=pose, planning_time=time.perf_counter() - start, **extra)
+
+    def _infeasible(self, solution: ForceSolution, start: float, pose: Optional[ObjectPose],
+                    **extra: Any) -> PlanResult:
+        elapsed = time.perf_counter() - start
+        status = getattr(solution.status, 'value', solution.status)
+        return self._not_planned(PlanStatus.FORCE_INFEASIBLE, f'force_{status}', start, pose,
+                                 f'best grasp force optimization {status} after {elapsed:.3g} s: '
+                                 'no new contact wrenches', **extra)
 
     @staticmethod
     def _stamp(pose: ObjectPose, candidates: Optional[CandidateSet],
@@ -518,8 +708,9 @@ class GraspPlanner:
             return 'stale_external_wrench'
         return ''
 
-    def _rank(self, params: GraspPlannerParameters, candidates: CandidateSet) -> _Ranking:
-        ranking_key = _subset(params, RANKING_PARAMETERS)
+    def _rank(self, params: GraspPlannerParameters, candidates: CandidateSet,
+              model: Optional[ObjectModel]) -> _Ranking:
+        ranking_key = _subset(params, RANKING_PARAMETERS) + (model,)
         force_key = _subset(params, FORCE_PARAMETERS)
         cached = self._ranking
         if (cached is not None and cached.candidates is candidates
@@ -529,8 +720,13 @@ class GraspPlanner:
             return replace(cached, force_key=force_key,
                            optimizers=self._optimizers(params, cached.grasps))
         contacts = contacts_with_parameters(candidates.contacts, params)
-        scale = (params.torque_scale if params.torque_scale > 0.0
-                 else automatic_torque_scale(contacts, self._center_of_mass))
+        center = self._center_of_mass if model is None else model.center_of_mass
+        if params.torque_scale > 0.0:
+            scale = params.torque_scale
+        elif model is not None:
+            scale = model.auto_torque_scale
+        else:
+            scale = automatic_torque_scale(contacts, center)
         robust = evaluates_robustness(params)
         nominal_metric = 'epsilon' if params.quality_metric in ROBUST_METRICS \
             else params.quality_metric
@@ -538,7 +734,7 @@ class GraspPlanner:
             grasps: tuple[Union[RankedGrasp, RobustRankedGrasp], ...] = ()
         else:
             grasps = tuple(rank_grasps(contacts, fingers=params.fingers,
-                                       center_of_mass=self._center_of_mass,
+                                       center_of_mass=center,
                                        torque_scale=scale, cone_edges=params.cone_edges,
                                        metric=nominal_metric,
                                        max_grasps=params.robust_pool if robust
@@ -571,7 +767,7 @@ class GraspPlanner:
 
     def _plan(self, params: GraspPlannerParameters, pose: Optional[ObjectPose],
               candidates: Optional[CandidateSet], external: Optional[ExternalWrench],
-              now_ns: int, start: float) -> PlanResult:
+              model: Optional[ObjectModel], now_ns: int, start: float) -> PlanResult:
         if pose is None:
             return self._not_planned(PlanStatus.NO_OBJECT_POSE, 'no_object_pose', start, pose,
                                      'waiting for an object pose')
@@ -583,37 +779,49 @@ class GraspPlanner:
             return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose,
                                      f'{stale.replace("_", " ")} (older than max_input_age '
                                      f'{params.max_input_age:g} s)')
-        applied = -external_wrench_in_object_frame(params, pose, external)
+        mass = object_mass_of(params, model)[0]
+        count = len(candidates.contacts)
+        combinations = math.comb(count, params.fingers) if count >= params.fingers else 0
+        extra = {'object_mass': mass, 'candidates_source': candidates.source,
+                 'combinations': combinations}
+        if combinations > params.max_combinations:
+            return self._not_planned(
+                PlanStatus.TOO_MANY_COMBINATIONS, 'too_many_combinations', start, pose,
+                f'{count} candidates give C({count}, {params.fingers}) = {combinations} '
+                f'combinations, more than max_combinations {params.max_combinations}', **extra)
+        applied = -external_wrench_in_object_frame(params, pose, external, mass)
         try:
-            ranking = self._rank(params, candidates)
+            ranking = self._rank(params, candidates, model)
             solutions = [optimizer.solve(applied) for optimizer in ranking.optimizers]
         except GraspPlannerError as error:
             _LOG.debug('planning failed', exc_info=True)
             return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
-                                     f'planning failed: {error}')
+                                     f'planning failed: {error}', **extra)
         elapsed = time.perf_counter() - start
         if elapsed > params.planning_timeout:
             return self._not_planned(PlanStatus.TIMEOUT, 'planning_timeout', start, pose,
                                      f'planning took {elapsed:.3g} s, more than '
-                                     f'planning_timeout {params.planning_timeout:g} s')
+                                     f'planning_timeout {params.planning_timeout:g} s',
+                                     **extra)
         order = list(range(len(ranking.grasps)))
         if params.bandit_enabled and ranking.grasps:
             try:
                 chosen = self.bandit().choose(ranking.grasps)  # type: ignore[arg-type]
             except GraspPlannerError as error:
                 return self._not_planned(PlanStatus.FAILED, 'bandit_error', start, pose,
-                                         f'bandit failed: {error}')
+                                         f'bandit failed: {error}', **extra)
             order = [chosen] + [i for i in order if i != chosen]
         self._ranking = ranking
         self._best_index = order[0] if order else 0
         grasps = tuple(PlannedGrasp(ranking.grasps[i], ranking.frames[i][0],
                                     ranking.frames[i][1], solutions[i]) for i in order)
+        if grasps and not grasps[0].force_feasible:
+            return self._infeasible(grasps[0].force, start, pose, **extra)
         message = (self._message(grasps[0], len(grasps)) if grasps else
-                   f'no force-closure grasp of {params.fingers} among '
-                   f'{len(candidates.contacts)} candidates')
+                   f'no force-closure grasp of {params.fingers} among {count} candidates')
         return PlanResult(PlanStatus.PLANNED, PlanKind.PLAN, message,
                           self._stamp(pose, candidates, external, now_ns), grasps, pose,
-                          applied, ranking.torque_scale)
+                          applied, ranking.torque_scale, **extra)
 
     @staticmethod
     def _message(best: PlannedGrasp, count: int) -> str:
@@ -653,6 +861,8 @@ class PlanningWorker(Generic[ResultT]):
         self._waiters: list[Future[ResultT]] = []
         self._stopping = False
         self._busy = False
+        self._requests = 0
+        self._jobs = 0
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
     def start(self) -> None:
@@ -675,6 +885,19 @@ class PlanningWorker(Generic[ResultT]):
         """True once :meth:`stop` was called."""
         return self._stopping
 
+    def stats(self) -> dict[str, int]:
+        """
+        Return the counts of requests, jobs run, and requests superseded.
+
+        A superseded request was answered by a job that started after newer requests, so it
+        planned on newer inputs than those of its own time (the mailbox has one slot).
+        """
+        with self._condition:
+            requests, jobs = self._requests, self._jobs
+            waiting = 1 if self._pending is not None else 0
+        return {'requests': requests, 'jobs': jobs,
+                'superseded': max(0, requests - jobs - waiting)}
+
     def request(self, kind: PlanKind = PlanKind.PLAN) -> Future[ResultT]:
         """Leave a job in the mailbox; return a Future of its result."""
         future: Future[ResultT] = Future()
@@ -684,6 +907,7 @@ class PlanningWorker(Generic[ResultT]):
                 return future
             if self._pending is None or kind is PlanKind.PLAN:
                 self._pending = kind
+            self._requests += 1
             self._waiters.append(future)
             self._condition.notify()
         return future
@@ -719,6 +943,7 @@ class PlanningWorker(Generic[ResultT]):
                 waiters, self._waiters = self._waiters, []
                 self._pending = None
                 self._busy = True
+                self._jobs += 1
             assert kind is not None
             try:
                 result = self._job(kind)

@@ -28,11 +28,14 @@ DESIGN_PARAMETERS = (
     'torsional_friction', 'cone_edges', 'torque_scale', 'quality_metric', 'force_objective',
     'max_normal_force', 'object_mass', 'max_candidates', 'max_grasps', 'sync_slop',
     'max_input_age', 'planning_timeout', 'object_mesh')
+#: The object model and bounded-work parameters (issues 4 and 7), after those.
+MODEL_PARAMETERS = ('object_density', 'mesh_candidates', 'mesh_seed', 'max_combinations')
 #: The noise model, robust evaluation and bandit parameters (docs/robust.md), after those.
 ROBUST_PARAMETERS = (
     'position_std', 'normal_std', 'friction_std', 'pose_translation_std', 'pose_rotation_std',
     'robust_samples', 'robust_pool', 'bandit_enabled', 'bandit_state_file',
     'bandit_prior_strength')
+ALL_PARAMETERS = DESIGN_PARAMETERS + MODEL_PARAMETERS + ROBUST_PARAMETERS
 
 
 def load_section(path):
@@ -43,9 +46,8 @@ def load_section(path):
 
 
 def test_the_table_declares_exactly_the_design_parameters():
-    assert PARAMETER_NAMES == DESIGN_PARAMETERS + ROBUST_PARAMETERS
-    assert tuple(f.name for f in fields(GraspPlannerParameters)) == (DESIGN_PARAMETERS
-                                                                     + ROBUST_PARAMETERS)
+    assert PARAMETER_NAMES == ALL_PARAMETERS
+    assert tuple(f.name for f in fields(GraspPlannerParameters)) == ALL_PARAMETERS
 
 
 def test_defaults_of_the_issue():
@@ -56,9 +58,12 @@ def test_defaults_of_the_issue():
     assert (params.cone_edges, params.torque_scale, params.quality_metric) == (8, 0.0,
                                                                                'epsilon')
     assert (params.force_objective, params.max_normal_force) == ('min_max_force', 0.0)
-    assert (params.object_mass, params.max_grasps, params.sync_slop) == (0.5, 10, 0.1)
+    assert (params.object_mass, params.max_grasps, params.sync_slop) == (0.0, 10, 0.1)
     assert (params.max_input_age, params.planning_timeout, params.object_mesh) == (1.0, 1.0,
                                                                                    '')
+    # Issue 4: object_mass 0 = from the object model (density 1000 kg/m^3); 24 candidates.
+    assert (params.object_density, params.mesh_candidates, params.mesh_seed) == (1000.0, 24, 0)
+    assert params.max_combinations == 50000
 
 
 def test_every_row_is_documented_and_typed():
@@ -95,6 +100,9 @@ def test_snapshot_is_frozen():
     ({'contact_model': 'soft_finger'}, r'^contact_model: soft_finger needs torsional_friction'),
     ({'fingers': 5, 'max_candidates': 4}, r'^fingers: 5 fingers cannot be chosen'),
     ({'sync_slop': 2.0}, r'^sync_slop: 2 s exceeds max_input_age 1 s'),
+    ({'mesh_candidates': 65}, r'^mesh_candidates: 65 exceeds max_candidates 64'),
+    ({'object_density': 0.0}, r'^object_density: must be in \[0.001, 100000\]'),
+    ({'max_combinations': 0}, r'^max_combinations: must be in \[1, 1000000000\]'),
 ])
 def test_invalid_values_are_refused_with_a_reason_naming_the_parameter(changes, match):
     with pytest.raises(InvalidParameterError, match=match):
@@ -125,7 +133,7 @@ def test_updated_keeps_the_other_values_and_the_original():
 
 def test_descriptors_carry_ranges_read_only_and_constraints():
     table = parameters.descriptors()
-    assert list(table) == list(DESIGN_PARAMETERS + ROBUST_PARAMETERS)
+    assert list(table) == list(ALL_PARAMETERS)
     fingers = table['fingers']
     assert fingers.integer_range[0].from_value == 1
     assert fingers.integer_range[0].to_value == 8
@@ -159,7 +167,7 @@ def test_default_config_is_the_generated_yaml():
 
 def test_default_config_keys_and_values_equal_the_table():
     section = load_section(CONFIG / 'grasp_planner.yaml')
-    assert list(section) == list(DESIGN_PARAMETERS + ROBUST_PARAMETERS)
+    assert list(section) == list(ALL_PARAMETERS)
     assert section == {spec.name: spec.default for spec in PARAMETERS}
 
 

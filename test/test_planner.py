@@ -6,14 +6,19 @@ import time
 from grasp_factories import antipodal_pair, random_rotation, tripod
 from grasp_planner.core import Contact
 from grasp_planner.parameters import from_values
+from grasp_planner.core.mesh import object_model_from_arrays
 from grasp_planner.planner import (
     automatic_torque_scale,
+    DEFAULT_OBJECT_MASS,
     GraspPlanner,
+    object_mass_of,
     PlanKind,
     PlanningWorker,
     PlanStatus,
+    sample_model_candidates,
     STANDARD_GRAVITY,
 )
+from mesh_fixtures import box_arrays, box_volume, BOX_CENTER
 import numpy as np
 import pytest
 
@@ -198,13 +203,112 @@ def test_force_parameters_keep_the_ranking():
     assert_holds_weight(second, 2.0)
 
 
-def test_infeasible_forces_give_no_contact_wrenches():
+def test_infeasible_forces_are_not_planned_and_say_so_with_the_timing():
     result = planner_with(ring(3), max_normal_force=0.1).plan(NOW)
-    assert result.status is PlanStatus.PLANNED and len(result.grasps) == 1
-    assert not result.has_contact_wrenches
-    assert 'no contact wrenches' in result.message
-    assert result.score_extra_columns()['force_feasible'].tolist() == [0.0]
-    assert result.max_contact_forces().tolist() == [0.0]
+    assert result.status is PlanStatus.FORCE_INFEASIBLE
+    assert result.reason == 'force_infeasible' and result.grasps == ()
+    assert 'infeasible after' in result.message and 'no new contact wrenches' in result.message
+    assert result.planning_time > 0.0 and result.combinations == 1
+
+
+def test_an_infeasible_reoptimization_keeps_the_last_plan():
+    planner = planner_with(ring(3), max_normal_force=5.0)
+    first = planner.plan(NOW)
+    assert first.status is PlanStatus.PLANNED and first.has_contact_wrenches
+    planner.set_external_wrench([0.0, 0.0, -1000.0, 0.0, 0.0, 0.0], NOW, in_world_frame=True)
+    refused = planner.reoptimize(NOW)
+    assert refused.status is PlanStatus.FORCE_INFEASIBLE and refused.grasps == ()
+    planner.set_external_wrench([0.0, 0.0, -1.0, 0.0, 0.0, 0.0], NOW, in_world_frame=True)
+    again = planner.reoptimize(NOW)
+    assert again.kind is PlanKind.REOPTIMIZE and again.has_contact_wrenches
+    assert again.grasps[0].ranked is first.grasps[0].ranked
+
+
+def test_too_many_combinations_are_not_searched():
+    result = planner_with(ring(10), max_combinations=119).plan(NOW)
+    assert result.status is PlanStatus.TOO_MANY_COMBINATIONS and result.grasps == ()
+    assert 'C(10, 3) = 120 combinations, more than max_combinations 119' in result.message
+    assert result.combinations == 120
+    assert planner_with(ring(5), max_combinations=10).plan(NOW).status is PlanStatus.PLANNED
+
+
+def test_without_a_model_object_mass_zero_is_the_default_mass():
+    result = planner_with(ring(3)).plan(NOW)
+    assert result.object_mass == DEFAULT_OBJECT_MASS
+    assert_holds_weight(result, DEFAULT_OBJECT_MASS)
+    assert object_mass_of(from_values({'object_mass': 2.0}), None) == (2.0, 'parameter')
+
+
+# With an object model (a box whose centre is away from the object-frame origin).
+
+def box_model(**kwargs):
+    vertices, faces = box_arrays()
+    return object_model_from_arrays(vertices, faces, **({'density': 1000.0} | kwargs))
+
+
+def ring_about(center, count=4, radius=0.03):
+    return [Contact(c.position + center, c.normal, tangent=c.tangent)
+            for c in ring(count, radius)]
+
+
+def test_the_object_model_gives_centre_of_mass_mass_and_torque_scale():
+    model = box_model()
+    planner = planner_with(ring_about(model.center_of_mass))
+    planner.set_object_model(model)
+    result = planner.plan(NOW)
+    assert result.status is PlanStatus.PLANNED and result.grasps
+    assert result.object_mass == pytest.approx(1000.0 * box_volume())
+    assert result.torque_scale == pytest.approx(1.0 / model.radius)
+    np.testing.assert_allclose(planner.center_of_mass, BOX_CENTER, atol=1e-12)
+    np.testing.assert_allclose(result.best.grasp.center_of_mass, BOX_CENTER, atol=1e-12)
+    wrenches, positions = world_wrenches(result)
+    weight = result.object_mass * STANDARD_GRAVITY
+    np.testing.assert_allclose(wrenches[:, :3].sum(axis=0), [0.0, 0.0, weight], atol=1e-6)
+    torque = np.cross(positions - np.array(BOX_CENTER), wrenches[:, :3]).sum(axis=0)
+    np.testing.assert_allclose(torque, np.zeros(3), atol=1e-6)
+    planner.set_parameters(from_values({'object_mass': 1.5, 'torque_scale': 3.0}))
+    explicit = planner.plan(NOW)
+    assert (explicit.object_mass, explicit.torque_scale) == (1.5, 3.0)
+
+
+def test_candidates_are_sampled_on_the_model_until_topic_candidates_arrive():
+    model = box_model()
+    planner = GraspPlanner(from_values({'mesh_candidates': 8, 'mesh_seed': 1}))
+    planner.set_object_pose(np.eye(3), np.zeros(3), NOW)
+    planner.set_object_model(model)
+    result = planner.plan(NOW)
+    assert result.status is PlanStatus.PLANNED and result.candidates_source == 'object_model'
+    assert result.combinations == 56 and result.grasps
+    low, high = model.bounds
+    for grasp in result.grasps:
+        for contact in grasp.grasp.contacts:
+            p = contact.position
+            assert np.all(p >= low - 1e-9) and np.all(p <= high + 1e-9)
+            on_face = np.isclose(p, low, atol=1e-9) | np.isclose(p, high, atol=1e-9)
+            assert on_face.any()
+    # The same seed gives the same candidates: the cached ranking is kept.
+    assert planner.plan(NOW).grasps[0].ranked is result.grasps[0].ranked
+    planner.set_candidates(ring(3), NOW, in_world_frame=False)
+    assert planner.plan(NOW).candidates_source == 'topic'
+    planner.set_candidates([], NOW, in_world_frame=False)
+    empty = planner.plan(NOW)
+    assert empty.status is PlanStatus.PLANNED and empty.grasps == ()  # topics win, even empty
+
+
+def test_two_fingers_get_antipodal_pairs_from_the_model():
+    params = from_values({'fingers': 2, 'contact_model': 'soft_finger',
+                          'torsional_friction': 0.01, 'mesh_candidates': 6})
+    model = box_model()
+    contacts = sample_model_candidates(model, params)
+    assert len(contacts) == 6
+    for first, second in zip(contacts[::2], contacts[1::2]):
+        np.testing.assert_allclose(first.normal, -second.normal, atol=1e-9)
+    planner = GraspPlanner(params)
+    planner.set_object_pose(np.eye(3), np.zeros(3), NOW)
+    planner.set_object_model(model)
+    result = planner.plan(NOW)
+    assert result.status is PlanStatus.PLANNED and result.has_contact_wrenches
+    assert result.candidates_source == 'object_model'
 
 
 def test_stale_inputs_are_not_planned_unless_the_clock_is_zero():
@@ -278,6 +382,7 @@ def test_requests_during_a_job_collapse_into_one_plan():
         assert first.result(timeout=10.0) == 1
         assert [f.result(timeout=10.0) for f in waiting] == [2, 2, 2]
         assert job.kinds == [PlanKind.REOPTIMIZE, PlanKind.PLAN]
+        assert worker.stats() == {'requests': 4, 'jobs': 2, 'superseded': 2}
     finally:
         assert worker.stop(timeout=10.0)
 
