@@ -31,6 +31,8 @@ setup(
     ],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+        # grasp_planner_dataset (docs/dataset.md): offline grasp databases on Ray, in Parquet.
+        'dataset': ['ray==2.60.0', 'pyarrow==26.0.1'],
     },
     zip_safe=True,
     maintainer='grasp_planner maintainers',
@@ -43,6 +45,7 @@ setup(
             'grasp_planner_lifecycle_node = grasp_planner.lifecycle_node:main',
             'grasp_planner_demo = grasp_planner.demo:main',
             'grasp_planner_replay = grasp_planner.replay:main',
+            'grasp_planner_dataset = grasp_planner.dataset:main',
         ],
     },
 )
