@@ -24,6 +24,7 @@ from concurrent.futures import CancelledError
 from contextlib import contextmanager
 import json
 import threading
+import traceback
 from typing import Any, Callable, Iterator, Optional
 
 from builtin_interfaces.msg import Time
@@ -334,8 +335,9 @@ class GraspPlannerNode(Node):
             elif (self._pending_world_candidates is not None
                   and stamp - self._pending_world_candidates > self._sync.slop_ns):
                 self._pending_world_candidates = None
-                self._count_rejection('no_synchronized_pose', 'world-frame candidates found no '
-                                      f'object pose within sync_slop {self._params.sync_slop:g} s')
+                self._count_rejection('no_synchronized_pose', 'rejected world-frame candidates: '
+                                      'no_synchronized_pose: no object pose within sync_slop '
+                                      f'{self._params.sync_slop:g} s of their stamp')
             self._request(PlanKind.PLAN)
 
     def _on_candidates(self, msg: PoseArray) -> None:
@@ -523,8 +525,9 @@ class GraspPlannerNode(Node):
             return
         if len(contacts) < p.fingers:
             # Kept: the plan is an empty ranking, which replaces any earlier target.
-            self._count_rejection('too_few_candidates', f'~/{topic}: {len(contacts)} '
-                                  f'candidates for {p.fingers} fingers: no grasp')
+            self._count_rejection('too_few_candidates', f'rejected ~/{topic}: '
+                                  f'too_few_candidates: {len(contacts)} candidates for '
+                                  f'{p.fingers} fingers: an empty ranking')
         self._planner.set_candidates(contacts, msg_adapters.stamp_to_ns(msg.header.stamp),
                                      pose is not None)
         self._request(PlanKind.PLAN)
@@ -570,10 +573,16 @@ class GraspPlannerNode(Node):
 
     def _run_job(self, kind: PlanKind) -> PlanResult:
         now = self.get_clock().now().nanoseconds
-        if kind is PlanKind.REOPTIMIZE:
-            result = self._planner.reoptimize(now)
-        else:
-            result = self._planner.plan(now)
+        try:
+            if kind is PlanKind.REOPTIMIZE:
+                result = self._planner.reoptimize(now)
+            else:
+                result = self._planner.plan(now)
+        except Exception as error:  # noqa: B902 - a bug must not silence the node
+            self.get_logger().error(f'planning raised: {traceback.format_exc()}',
+                                    throttle_duration_sec=5.0)
+            result = PlanResult(PlanStatus.FAILED, message=f'planning raised {_reason(error)}',
+                                reason='internal_error')
         if result.status is PlanStatus.PLANNED:
             result = self._publish(result)
         if result.status in FAULTS:
