@@ -3,8 +3,16 @@ Grasp search: rank the force-closure grasps among combinations of candidate cont
 
 :func:`rank_grasps_exhaustive` is the exact reference: it evaluates every combination of
 ``fingers`` distinct candidates with :func:`grasp_planner.core.quality.evaluate_grasp`. It is
-kept as the oracle for faster, pruned versions of :func:`rank_grasps`, which must return the
-same list (ties aside).
+kept as the oracle of :func:`rank_grasps`, a pruned search that returns the same list (same
+order, same tie-break, the same exact scores) while evaluating only the few combinations
+whose bounds could reach the top (the kernels are in :mod:`grasp_planner.core.search_fast`;
+docs/search.md explains why each pruning rule is safe). :func:`rank_grasps_sampled` runs the
+same search on a seeded random subset of the combinations, for candidate sets too large to
+enumerate: it is approximate.
+
+Both searches drop near-duplicate candidates first (:func:`unique_candidate_indices`, the
+lowest index of each group kept), so that no two ranked grasps have the same contacts within
+the tolerance; the oracle does the same when given the same ``duplicate_tolerance``.
 """
 
 from __future__ import annotations
@@ -15,14 +23,27 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.contact import Contact, Grasp
 from grasp_planner.core.errors import InvalidInputError
 from grasp_planner.core.quality import evaluate_grasp, GraspQuality, validate_cone_edges
+from grasp_planner.core.search_fast import (
+    combination_chunks,
+    pruned_search,
+    sample_combinations,
+    SearchOutcome,
+    SearchStats,
+    wrench_blocks,
+)
 
 #: Metrics a grasp search can rank by; the score is the GraspQuality attribute of that name.
 METRICS = ('epsilon', 'volume')
+#: Default position tolerance [m] under which two candidates are the same contact.
+DUPLICATE_TOLERANCE = 1e-6
+#: Two duplicate candidates also have unit normals closer than this (about 1e-6 rad).
+DUPLICATE_NORMAL_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,13 +72,26 @@ class RankedGrasp:
 
 def rank_grasps(candidates: Sequence[Contact], fingers: int = 3,
                 center_of_mass: Optional[ArrayLike] = None, torque_scale: float = 1.0,
-                cone_edges: int = 8, metric: str = 'epsilon',
-                max_grasps: int = 10) -> list[RankedGrasp]:
+                cone_edges: int = 8, metric: str = 'epsilon', max_grasps: int = 10, *,
+                duplicate_tolerance: Optional[float] = DUPLICATE_TOLERANCE,
+                max_combinations: Optional[int] = None) -> list[RankedGrasp]:
     """
-    Return the best force-closure grasps of ``fingers`` distinct candidates.
+    Return the best force-closure grasps of ``fingers`` distinct candidates (pruned search).
 
-    Same contract and answer as :func:`rank_grasps_exhaustive` (currently it is that
-    function; a pruned search may replace it, answering the same list up to ties).
+    The answer is exactly that of :func:`rank_grasps_exhaustive` with the same
+    ``duplicate_tolerance``: the same grasps in the same order (decreasing score, ties by
+    increasing ``contact_indices``) with bit-identical scores, because every returned grasp is
+    evaluated by :func:`evaluate_grasp` and every combination left out is proven unable to
+    enter the list. The proofs are support-function bounds on the wrench hull (docs/search.md):
+    a direction on which every primitive wrench is ``<= 0`` certifies non-closure, and the
+    support value on any unit direction bounds epsilon from above. For the volume metric the
+    bound is a bounding box, which prunes little; that search is mostly the exact evaluation
+    of every combination not certified out of closure.
+
+    Cost: the bounds stream over all ``C(N', fingers)`` combinations of the ``N'`` distinct
+    candidates, a few microseconds each, in chunks of bounded memory; the exact evaluations
+    (milliseconds each) are typically a few times ``max_grasps``. For combination counts too
+    large to enumerate, use :func:`rank_grasps_sampled`.
 
     Parameters
     ----------
@@ -75,11 +109,18 @@ def rank_grasps(candidates: Sequence[Contact], fingers: int = 3,
         'epsilon' or 'volume'.
     max_grasps : int
         At most this many grasps are returned, >= 1.
+    duplicate_tolerance : float or None
+        Candidates closer than this [m], with the same normal and contact parameters, are
+        one contact: only the lowest index is used (:func:`unique_candidate_indices`). None
+        uses every candidate, as the oracle does by default.
+    max_combinations : int or None
+        Refuse (InvalidInputError) to enumerate more combinations than this; None: no limit.
 
     Returns
     -------
     list of RankedGrasp
-        Best first.
+        Best first; only force-closure grasps; empty with fewer distinct candidates than
+        fingers.
 
     Raises
     ------
@@ -87,14 +128,190 @@ def rank_grasps(candidates: Sequence[Contact], fingers: int = 3,
         Naming the offending argument.
 
     """
-    return rank_grasps_exhaustive(candidates, fingers, center_of_mass, torque_scale,
-                                  cone_edges, metric, max_grasps)
+    return _search(candidates, fingers, center_of_mass, torque_scale, cone_edges, metric,
+                   max_grasps, duplicate_tolerance, max_combinations, None).ranked_grasps
+
+
+def rank_grasps_sampled(candidates: Sequence[Contact], fingers: int = 3,
+                        center_of_mass: Optional[ArrayLike] = None, torque_scale: float = 1.0,
+                        cone_edges: int = 8, metric: str = 'epsilon', max_grasps: int = 10, *,
+                        samples: int = 1000, seed: int = 0,
+                        duplicate_tolerance: Optional[float] = DUPLICATE_TOLERANCE
+                        ) -> list[RankedGrasp]:
+    """
+    Rank a seeded random subset of the combinations: APPROXIMATE, for very large candidate sets.
+
+    ``samples`` distinct combinations of the distinct candidates are drawn uniformly
+    (:func:`grasp_planner.core.search_fast.sample_combinations`) and searched exactly as
+    :func:`rank_grasps` searches all of them. So every returned grasp is in force closure and
+    carries its exact quality, and the list is the exact ranking *of the sample*; a better grasp
+    outside the sample is missed. The same arguments and seed give the same list; with
+    ``samples >= C(N', fingers)`` the answer is that of :func:`rank_grasps`.
+
+    Parameters
+    ----------
+    candidates, fingers, center_of_mass, torque_scale, cone_edges, metric, max_grasps
+        As for :func:`rank_grasps`.
+    samples : int
+        Number of combinations evaluated (bounded), >= 1.
+    seed : int
+        Seed of the sampling, >= 0.
+    duplicate_tolerance : float or None
+        As for :func:`rank_grasps`.
+
+    Returns
+    -------
+    list of RankedGrasp
+        Best first among the sampled combinations; only force-closure grasps.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the offending argument.
+
+    """
+    samples = _check_count(samples, 'samples')
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInputError(f'seed must be an integer >= 0, got {seed!r}')
+    return _search(candidates, fingers, center_of_mass, torque_scale, cone_edges, metric,
+                   max_grasps, duplicate_tolerance, None, (samples, int(seed))).ranked_grasps
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """
+    What a pruned search returned and did.
+
+    Attributes
+    ----------
+    ranked_grasps : list of RankedGrasp
+        The ranking, best first.
+    outcome : SearchOutcome
+        The search's counts (``outcome.stats``: combinations, rejections, refinements and
+        exact evaluations).
+
+    """
+
+    ranked_grasps: list[RankedGrasp]
+    outcome: SearchOutcome[RankedGrasp]
+
+
+def search_with_stats(candidates: Sequence[Contact], fingers: int = 3,
+                      center_of_mass: Optional[ArrayLike] = None, torque_scale: float = 1.0,
+                      cone_edges: int = 8, metric: str = 'epsilon', max_grasps: int = 10, *,
+                      duplicate_tolerance: Optional[float] = DUPLICATE_TOLERANCE,
+                      samples: Optional[int] = None, seed: int = 0) -> SearchResult:
+    """
+    Run :func:`rank_grasps` (or, given ``samples``, :func:`rank_grasps_sampled`) with counts.
+
+    For benchmarks and diagnostics: the ranking is the same, and ``outcome.stats`` says how
+    many combinations were rejected by each rule and how many were evaluated exactly.
+    """
+    sampling = None if samples is None else (_check_count(samples, 'samples'), int(seed))
+    return _search(candidates, fingers, center_of_mass, torque_scale, cone_edges, metric,
+                   max_grasps, duplicate_tolerance, None, sampling)
+
+
+def unique_candidate_indices(candidates: Sequence[Contact],
+                             duplicate_tolerance: Optional[float]) -> tuple[int, ...]:
+    """
+    Return the indices of the candidates left once near-duplicates are dropped.
+
+    Candidate ``j`` duplicates an earlier kept candidate ``i`` when their positions are at most
+    ``duplicate_tolerance`` apart [m], their unit normals at most
+    :data:`DUPLICATE_NORMAL_TOLERANCE` apart, and their model, friction and torsional friction
+    are equal. Candidates are scanned in index order, so the lowest index of each group is
+    kept (a chain ``i ~ j ~ l`` with ``i`` not close to ``l`` keeps ``i`` and ``l``).
+
+    Parameters
+    ----------
+    candidates : sequence of Contact
+        Validated candidates of one dimension.
+    duplicate_tolerance : float or None
+        Position tolerance [m], >= 0; None keeps every candidate.
+
+    Returns
+    -------
+    tuple of int
+        Increasing indices into ``candidates``.
+
+    Raises
+    ------
+    InvalidInputError
+        For a negative or non-finite tolerance.
+
+    """
+    count = len(candidates)
+    tolerance = _check_duplicate_tolerance(duplicate_tolerance)
+    if tolerance is None or count < 2:
+        return tuple(range(count))
+    positions = np.array([c.position for c in candidates])
+    pairs = cKDTree(positions).query_pairs(r=tolerance, output_type='ndarray')
+    dropped = np.zeros(count, dtype=bool)
+    for first, second in sorted(map(tuple, pairs.tolist())):
+        if not dropped[first] and _same_contact(candidates[first], candidates[second]):
+            dropped[second] = True
+    return tuple(int(i) for i in np.flatnonzero(~dropped))
+
+
+def _same_contact(first: Contact, second: Contact) -> bool:
+    return (first.model is second.model and first.friction == second.friction
+            and first.torsional_friction == second.torsional_friction
+            and float(np.linalg.norm(first.normal - second.normal))
+            <= DUPLICATE_NORMAL_TOLERANCE)
+
+
+def _search(candidates: Sequence[Contact], fingers: int, center_of_mass: Optional[ArrayLike],
+            torque_scale: float, cone_edges: int, metric: str, max_grasps: int,
+            duplicate_tolerance: Optional[float], max_combinations: Optional[int],
+            sampling: Optional[tuple[int, int]]) -> SearchResult:
+    """Validate as the oracle does, then run the pruned search on all or sampled combinations."""
+    contacts = _check_candidates(candidates)
+    fingers = _check_count(fingers, 'fingers')
+    max_grasps = _check_count(max_grasps, 'max_grasps')
+    if metric not in METRICS:
+        raise InvalidInputError(f'metric must be one of {", ".join(METRICS)}, got {metric!r}')
+    cone_edges = validate_cone_edges(cone_edges)
+    scale = _check_torque_scale(torque_scale)
+    center = _check_center(center_of_mass, contacts)
+    if max_combinations is not None:
+        max_combinations = _check_count(max_combinations, 'max_combinations')
+    kept = unique_candidate_indices(contacts, duplicate_tolerance)
+    empty: SearchOutcome[RankedGrasp] = SearchOutcome([], SearchStats())
+    if len(kept) < fingers:
+        return SearchResult([], empty)
+    total = math.comb(len(kept), fingers)
+    if sampling is None and max_combinations is not None and total > max_combinations:
+        raise InvalidInputError(
+            f'max_combinations: {total} combinations of {fingers} among {len(kept)} '
+            f'candidates exceed {max_combinations}; use rank_grasps_sampled or fewer '
+            'candidates')
+    chosen = tuple(contacts[i] for i in kept)
+    lookup = np.array(kept, dtype=np.intp)
+    block_center = np.zeros(contacts[0].dim) if center is None else center
+    context = wrench_blocks(chosen, block_center, cone_edges, scale)
+
+    def evaluate(local: tuple[int, ...]) -> tuple[bool, float, RankedGrasp]:
+        indices = tuple(int(lookup[i]) for i in local)
+        grasp = Grasp(tuple(contacts[i] for i in indices), center, scale)
+        quality = evaluate_grasp(grasp, cone_edges)
+        score = float(getattr(quality, metric))
+        return quality.force_closure, score, RankedGrasp(indices, grasp, quality, score)
+
+    if sampling is None:
+        chunks = combination_chunks(len(kept), fingers)
+    else:
+        samples, seed = sampling
+        chunks = iter([sample_combinations(len(kept), fingers, samples, seed)])
+    outcome = pruned_search(context, chunks, metric, max_grasps, evaluate)
+    return SearchResult([item[2] for item in outcome.ranked], outcome)
 
 
 def rank_grasps_exhaustive(candidates: Sequence[Contact], fingers: int = 3,
                            center_of_mass: Optional[ArrayLike] = None,
                            torque_scale: float = 1.0, cone_edges: int = 8,
-                           metric: str = 'epsilon', max_grasps: int = 10) -> list[RankedGrasp]:
+                           metric: str = 'epsilon', max_grasps: int = 10, *,
+                           duplicate_tolerance: Optional[float] = None) -> list[RankedGrasp]:
     """
     Rank grasps by evaluating every combination of ``fingers`` distinct candidates.
 
@@ -120,6 +337,9 @@ def rank_grasps_exhaustive(candidates: Sequence[Contact], fingers: int = 3,
         'epsilon' or 'volume'.
     max_grasps : int
         At most this many grasps are returned, >= 1.
+    duplicate_tolerance : float or None
+        When given, only the candidates :func:`unique_candidate_indices` keeps are combined
+        (as :func:`rank_grasps` does by default); None, the default, combines every candidate.
 
     Returns
     -------
@@ -141,8 +361,9 @@ def rank_grasps_exhaustive(candidates: Sequence[Contact], fingers: int = 3,
     cone_edges = validate_cone_edges(cone_edges)
     scale = _check_torque_scale(torque_scale)
     center = _check_center(center_of_mass, contacts)
+    kept = unique_candidate_indices(contacts, duplicate_tolerance)
     ranked = []
-    for indices in itertools.combinations(range(len(contacts)), fingers):
+    for indices in itertools.combinations(kept, fingers):
         grasp = Grasp(tuple(contacts[i] for i in indices), center, scale)
         quality = evaluate_grasp(grasp, cone_edges)
         if quality.force_closure:
@@ -200,3 +421,17 @@ def _check_center(center_of_mass: Optional[ArrayLike],
             f'components, got {center.tolist()}')
     center.setflags(write=False)
     return center
+
+
+def _check_duplicate_tolerance(value: Optional[float]) -> Optional[float]:
+    if value is None:
+        return None
+    try:
+        tolerance = float(value)
+    except (TypeError, ValueError) as error:
+        raise InvalidInputError(
+            f'duplicate_tolerance must be a number or None, got {value!r}') from error
+    if isinstance(value, bool) or not math.isfinite(tolerance) or tolerance < 0.0:
+        raise InvalidInputError(
+            f'duplicate_tolerance must be finite and >= 0 (or None), got {value!r}')
+    return tolerance

@@ -1,0 +1,357 @@
+"""
+Pruned grasp search: rank_grasps must answer exactly what the exhaustive oracle answers.
+
+Correctness only (no wall-clock assertions): every comparison runs the oracle
+(rank_grasps_exhaustive) on small candidate sets, so that the file stays fast.
+"""
+
+import itertools
+import math
+
+from grasp_factories import random_grasp, ring_candidates, tripod
+from grasp_planner.core import (
+    Contact,
+    ContactModel,
+    evaluate_grasp,
+    Grasp,
+    InvalidInputError,
+    rank_grasps,
+    rank_grasps_exhaustive,
+)
+from grasp_planner.core import search_fast
+from grasp_planner.core.search import (
+    rank_grasps_sampled,
+    search_with_stats,
+    unique_candidate_indices,
+)
+import numpy as np
+import pytest
+
+HARD = ContactModel.HARD_FINGER
+SOFT = ContactModel.SOFT_FINGER
+FRICTIONLESS = ContactModel.FRICTIONLESS
+
+
+def random_candidates(count, seed, dim=3, model=HARD, friction=0.5, tilt=0.5):
+    """Return (candidates, center_of_mass) on the unit sphere or circle, normals near inward."""
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, count, dim, model, friction,
+                         torsional_friction=0.2 if model == SOFT else 0.0, tilt=tilt)
+    return list(grasp.contacts), grasp.center_of_mass
+
+
+def mixed_candidates(count, seed):
+    """Return 3D candidates cycling through the three contact models (blocks of 1, m, 2m)."""
+    rng = np.random.default_rng(seed)
+    models = [HARD, SOFT, FRICTIONLESS]
+    candidates = []
+    for index in range(count):
+        outward = rng.normal(size=3)
+        outward /= np.linalg.norm(outward)
+        normal = -outward + 0.3 * rng.normal(size=3)
+        candidates.append(Contact(outward, normal, rng.uniform(0.3, 0.8), models[index % 3],
+                                  0.1))
+    return candidates, np.zeros(3)
+
+
+def assert_same_ranking(fast, slow, metric='epsilon'):
+    """Assert the same grasps in the same order, scores equal (to 1e-9, in fact identical)."""
+    assert [r.contact_indices for r in fast] == [r.contact_indices for r in slow]
+    for mine, reference in zip(fast, slow):
+        assert abs(mine.score - getattr(reference.quality, metric)) <= 1e-9
+        assert mine.score == getattr(mine.quality, metric)
+        assert mine.quality.force_closure
+        assert mine.grasp.torque_scale == reference.grasp.torque_scale
+
+
+def by_metric(closure_grasps, metric, count):
+    """Return the oracle's ranking by a metric, from its list of every closure grasp."""
+    ordered = sorted(closure_grasps,
+                     key=lambda r: (-getattr(r.quality, metric), r.contact_indices))
+    return ordered[:count]
+
+
+# (dim, model, fingers, count, seed): each row runs the oracle once, on C(count, fingers)
+# combinations, and compares both metrics and several max_grasps against it.
+CASES = [
+    (3, HARD, 3, 12, 0),
+    (3, HARD, 3, 12, 1),
+    (3, HARD, 3, 11, 2),
+    (3, HARD, 4, 8, 3),
+    (3, HARD, 5, 7, 4),
+    (3, HARD, 2, 12, 5),
+    (3, SOFT, 2, 12, 6),
+    (3, SOFT, 3, 9, 7),
+    (3, SOFT, 4, 7, 8),
+    (3, FRICTIONLESS, 5, 9, 9),
+    (2, HARD, 2, 14, 10),
+    (2, HARD, 3, 11, 11),
+    (2, HARD, 4, 9, 12),
+    (2, FRICTIONLESS, 4, 10, 13),
+    (2, FRICTIONLESS, 5, 9, 14),
+]
+
+
+@pytest.mark.parametrize('dim, model, fingers, count, seed', CASES)
+def test_pruned_search_equals_the_exhaustive_oracle(dim, model, fingers, count, seed):
+    candidates, center = random_candidates(count, seed, dim, model)
+    scale = 2.0
+    everything = rank_grasps_exhaustive(candidates, fingers, center, scale, 4, 'epsilon',
+                                        max_grasps=10 ** 6)
+    for metric, cuts in (('epsilon', (1, 4, 10, 10 ** 6)), ('volume', (3, 10 ** 6))):
+        for max_grasps in cuts:
+            fast = rank_grasps(candidates, fingers, center, scale, 4, metric, max_grasps)
+            assert_same_ranking(fast, by_metric(everything, metric, max_grasps), metric)
+
+
+def test_the_oracle_ranks_by_volume_as_the_test_derives_it():
+    candidates, center = random_candidates(10, 20)
+    everything = rank_grasps_exhaustive(candidates, 3, center, 2.0, 4, max_grasps=10 ** 6)
+    volume = rank_grasps_exhaustive(candidates, 3, center, 2.0, 4, 'volume', max_grasps=5)
+    assert_same_ranking(volume, by_metric(everything, 'volume', 5), 'volume')
+    assert len(everything) > 5
+
+
+@pytest.mark.parametrize('cone_edges', [3, 8])
+def test_mixed_contact_models_and_cone_edges(cone_edges):
+    candidates, center = mixed_candidates(10, 21)
+    everything = rank_grasps_exhaustive(candidates, 3, center, 1.5, cone_edges,
+                                        max_grasps=10 ** 6)
+    assert len(everything) > 4, 'the fixture must contain closure grasps'
+    for metric in ('epsilon', 'volume'):
+        fast = rank_grasps(candidates, 3, center, 1.5, cone_edges, metric, 4)
+        assert_same_ranking(fast, by_metric(everything, metric, 4), metric)
+
+
+def test_many_grasps_near_the_closure_boundary():
+    # Low friction on a ring: many triples are in closure by a hair, many just not.
+    candidates = ring_candidates(12, friction=0.15, jitter=0.2, seed=3)
+    slow = rank_grasps_exhaustive(candidates, 3, cone_edges=4, max_grasps=10 ** 6)
+    fast = rank_grasps(candidates, 3, cone_edges=4, max_grasps=10 ** 6)
+    assert 0 < len(slow) < math.comb(12, 3)
+    assert_same_ranking(fast, slow)
+
+
+def test_returned_grasps_carry_the_candidates_and_exact_qualities():
+    candidates, center = random_candidates(12, 22)
+    for item in rank_grasps(candidates, 3, center, 3.0, 4, max_grasps=5):
+        assert list(item.contact_indices) == sorted(set(item.contact_indices))
+        for index, contact in zip(item.contact_indices, item.grasp.contacts):
+            assert contact is candidates[index]
+        expected = evaluate_grasp(Grasp(item.grasp.contacts, center, 3.0), 4)
+        assert item.score == expected.epsilon
+        assert item.quality.volume == expected.volume
+
+
+def test_the_search_prunes():
+    # Behaviour, not time: far fewer exact evaluations than combinations.
+    candidates, center = random_candidates(18, 23)
+    result = search_with_stats(candidates, 3, center, 2.0, 4, max_grasps=5)
+    stats = result.outcome.stats
+    assert stats.combinations == math.comb(18, 3)
+    assert 5 <= stats.evaluated < stats.combinations // 10
+    assert len(result.ranked_grasps) == 5
+
+
+# --- edge cases ---------------------------------------------------------------------------
+
+def test_fewer_candidates_than_fingers_give_an_empty_list():
+    contacts = list(tripod().contacts)
+    assert rank_grasps(contacts, fingers=4) == []
+    assert rank_grasps([], fingers=1) == []
+    assert rank_grasps_sampled(contacts, fingers=4) == []
+
+
+def test_no_closure_grasp_gives_an_empty_list():
+    # Frictionless 3D contacts need seven fingers; two hard fingers never resist the moment
+    # about the line through them.
+    candidates, center = random_candidates(10, 24, model=FRICTIONLESS)
+    assert rank_grasps(candidates, 3, center) == []
+    hard, center = random_candidates(10, 25)
+    assert rank_grasps_exhaustive(hard, 2, center, cone_edges=4) == []
+    result = search_with_stats(hard, 2, center, cone_edges=4)
+    assert result.ranked_grasps == []
+    assert result.outcome.stats.evaluated == 0  # all certified by the pair directions
+
+
+def test_max_grasps_larger_than_the_closure_grasps():
+    candidates, center = random_candidates(9, 26)
+    slow = rank_grasps_exhaustive(candidates, 3, center, 2.0, 4, max_grasps=10 ** 6)
+    fast = rank_grasps(candidates, 3, center, 2.0, 4, max_grasps=10 ** 6)
+    assert 0 < len(slow) < math.comb(9, 3)
+    assert_same_ranking(fast, slow)
+
+
+def test_single_finger_grasps_are_never_in_closure():
+    candidates, center = random_candidates(6, 27)
+    assert rank_grasps(candidates, 1, center) == []
+
+
+# --- near-duplicate candidates ------------------------------------------------------------
+
+def test_exact_duplicates_tie_and_are_broken_by_indices_without_deduplication():
+    base = ring_candidates(4, jitter=0.3, seed=5)
+    candidates = base + base
+    slow = rank_grasps_exhaustive(candidates, 3, cone_edges=4, max_grasps=100)
+    fast = rank_grasps(candidates, 3, cone_edges=4, max_grasps=100, duplicate_tolerance=None)
+    assert_same_ranking(fast, slow)
+    assert len({r.score for r in fast}) < len(fast)  # there are ties
+
+
+def test_duplicates_appear_once_and_the_lowest_index_is_kept():
+    base, center = random_candidates(8, 28)
+    rng = np.random.default_rng(0)
+    copies = [Contact(c.position + 1e-8 * rng.normal(size=3), c.normal, c.friction)
+              for c in base[:4]]
+    candidates = base + copies  # 8..11 duplicate 0..3 within 1e-6 m
+    assert unique_candidate_indices(candidates, 1e-6) == tuple(range(8))
+    fast = rank_grasps(candidates, 3, center, 2.0, 4, max_grasps=100)
+    slow = rank_grasps_exhaustive(candidates, 3, center, 2.0, 4, max_grasps=100,
+                                  duplicate_tolerance=1e-6)
+    assert_same_ranking(fast, slow)
+    assert all(max(r.contact_indices) < 8 for r in fast)
+    assert_same_ranking(fast, rank_grasps(base, 3, center, 2.0, 4, max_grasps=100))
+    contact_sets = [frozenset(r.contact_indices) for r in fast]
+    assert len(contact_sets) == len(set(contact_sets))
+
+
+def test_what_counts_as_a_duplicate():
+    first = Contact([0.0, 0.0, 0.05], [0.0, 0.0, -1.0], 0.5)
+    near = Contact([1e-7, 0.0, 0.05], [0.0, 0.0, -1.0], 0.5)
+    far = Contact([1e-3, 0.0, 0.05], [0.0, 0.0, -1.0], 0.5)
+    tilted = Contact([0.0, 0.0, 0.05], [0.0, 0.01, -1.0], 0.5)
+    slippery = Contact([0.0, 0.0, 0.05], [0.0, 0.0, -1.0], 0.2)
+    assert unique_candidate_indices([first, near, far], 1e-6) == (0, 2)
+    assert unique_candidate_indices([first, near, far], 1e-2) == (0,)
+    assert unique_candidate_indices([first, tilted, slippery], 1e-6) == (0, 1, 2)
+    assert unique_candidate_indices([first, near], None) == (0, 1)
+    assert unique_candidate_indices([first, first], 0.0) == (0,)
+    # A chain a ~ b ~ c with a, c apart: b goes, c stays (scanned in index order).
+    chain = [Contact([x, 0.0, 0.05], [0.0, 0.0, -1.0]) for x in (0.0, 0.6e-6, 1.2e-6)]
+    assert unique_candidate_indices(chain, 1e-6) == (0, 2)
+
+
+@pytest.mark.parametrize('value', [-1e-6, float('nan'), float('inf'), 'near', True])
+def test_bad_duplicate_tolerance_is_named(value):
+    with pytest.raises(InvalidInputError, match='duplicate_tolerance'):
+        rank_grasps(list(tripod().contacts), duplicate_tolerance=value)
+    with pytest.raises(InvalidInputError, match='duplicate_tolerance'):
+        rank_grasps_exhaustive(list(tripod().contacts), duplicate_tolerance=value)
+
+
+def test_max_combinations_refuses_large_enumerations():
+    candidates, center = random_candidates(12, 29)
+    with pytest.raises(InvalidInputError, match='max_combinations'):
+        rank_grasps(candidates, 3, center, max_combinations=100)
+    limited = rank_grasps(candidates, 3, center, cone_edges=4, max_combinations=220)
+    assert_same_ranking(limited, rank_grasps(candidates, 3, center, cone_edges=4))
+    assert limited
+
+
+# --- the sampled (approximate) mode ------------------------------------------------------
+
+def test_sampled_mode_is_deterministic_and_exact_on_its_sample():
+    candidates, center = random_candidates(14, 30)
+    first = rank_grasps_sampled(candidates, 3, center, 2.0, 4, samples=60, seed=7)
+    again = rank_grasps_sampled(candidates, 3, center, 2.0, 4, samples=60, seed=7)
+    assert [r.contact_indices for r in first] == [r.contact_indices for r in again]
+    assert [r.score for r in first] == [r.score for r in again]
+    assert first, 'the sample must contain closure grasps'
+    for item in first:
+        quality = evaluate_grasp(Grasp(item.grasp.contacts, center, 2.0), 4)
+        assert quality.force_closure
+        assert item.score == quality.epsilon
+    scores = [r.score for r in first]
+    assert scores == sorted(scores, reverse=True)
+    result = search_with_stats(candidates, 3, center, 2.0, 4, samples=60, seed=7)
+    assert result.outcome.stats.combinations == 60
+    assert [r.contact_indices for r in result.ranked_grasps] == \
+        [r.contact_indices for r in first]
+
+
+def test_sampled_mode_is_the_ranking_of_its_sample():
+    candidates, center = random_candidates(11, 31)
+    rows = search_fast.sample_combinations(11, 3, 40, 3)
+    sampled = rank_grasps_sampled(candidates, 3, center, 2.0, 4, max_grasps=100, samples=40,
+                                  seed=3)
+    everything = rank_grasps_exhaustive(candidates, 3, center, 2.0, 4, max_grasps=10 ** 6)
+    chosen = {tuple(int(i) for i in row) for row in rows}
+    expected = [r for r in everything if r.contact_indices in chosen]
+    assert_same_ranking(sampled, expected)
+
+
+def test_sampled_mode_with_every_combination_is_the_full_search():
+    candidates, center = random_candidates(9, 32)
+    full = rank_grasps(candidates, 3, center, 2.0, 4, 'volume', 5)
+    sampled = rank_grasps_sampled(candidates, 3, center, 2.0, 4, 'volume', 5, samples=10 ** 4)
+    assert_same_ranking(sampled, full, 'volume')
+
+
+@pytest.mark.parametrize('kwargs, field', [
+    ({'samples': 0}, 'samples'),
+    ({'samples': 2.5}, 'samples'),
+    ({'seed': -1}, 'seed'),
+    ({'seed': 'zero'}, 'seed'),
+])
+def test_bad_sampling_arguments_are_named(kwargs, field):
+    with pytest.raises(InvalidInputError, match=field):
+        rank_grasps_sampled(list(tripod().contacts), **kwargs)
+
+
+@pytest.mark.parametrize('count, fingers, samples', [(30, 3, 50), (8, 3, 40), (8, 3, 56),
+                                                     (40, 5, 300), (6, 6, 3)])
+def test_sample_combinations_are_distinct_sorted_and_seeded(count, fingers, samples):
+    rows = search_fast.sample_combinations(count, fingers, samples, seed=11)
+    assert rows.shape == (min(samples, math.comb(count, fingers)), fingers)
+    assert np.all(np.diff(rows, axis=1) > 0)
+    assert rows.min() >= 0 and rows.max() < count
+    assert len({tuple(r) for r in rows.tolist()}) == rows.shape[0]
+    again = search_fast.sample_combinations(count, fingers, samples, seed=11)
+    np.testing.assert_array_equal(rows, again)
+
+
+@pytest.mark.parametrize('samples', [4, 8])
+def test_samples_cover_the_combinations_uniformly(samples):
+    # 3 among 6 (20 combinations), by rejection (4 samples) and by choice among all (8).
+    counts = dict.fromkeys(itertools.combinations(range(6), 3), 0)
+    for seed in range(400):
+        for row in search_fast.sample_combinations(6, 3, samples, seed).tolist():
+            counts[tuple(row)] += 1
+    expected = 400 * samples / 20
+    assert min(counts.values()) > 0.6 * expected
+    assert max(counts.values()) < 1.4 * expected
+
+
+# --- the kernels --------------------------------------------------------------------------
+
+@pytest.mark.parametrize('count, fingers, rows', [(7, 1, 3), (7, 2, 5), (9, 3, 4), (8, 5, 7),
+                                                  (5, 5, 2), (4, 5, 10)])
+def test_combination_chunks_are_the_lexicographic_combinations(count, fingers, rows):
+    chunks = list(search_fast.combination_chunks(count, fingers, rows))
+    produced = [tuple(r) for chunk in chunks for r in chunk.tolist()]
+    assert produced == list(itertools.combinations(range(count), fingers))
+
+
+@pytest.mark.parametrize('dim, model, fingers, seed', [(3, HARD, 3, 40), (3, SOFT, 2, 41),
+                                                       (2, HARD, 3, 42), (3, HARD, 4, 43)])
+def test_bounds_hold_against_the_exact_metrics(dim, model, fingers, seed):
+    candidates, center = random_candidates(8, seed, dim, model)
+    context = search_fast.wrench_blocks(candidates, center, 4, 2.0)
+    combos = np.array(list(itertools.combinations(range(8), fingers)))
+    bounds, starts = search_fast.initial_bounds(context, combos, starts=3)
+    stacked = context.gather(combos)
+    scales = search_fast.wrench_scales(stacked)
+    refined = search_fast.refine_bounds(stacked, starts, scales, np.full(len(combos), -np.inf))
+    volumes = search_fast.volume_bounds(stacked)
+    assert np.all(refined <= bounds)
+    certified = 0
+    for row, combo in enumerate(combos):
+        quality = evaluate_grasp(Grasp([candidates[i] for i in combo], center, 2.0), 4)
+        assert quality.epsilon <= max(refined[row], 0.0) + 1e-12
+        assert quality.volume <= volumes[row] * (1.0 + 1e-9)
+        if refined[row] <= search_fast.CERTIFICATE_LEVEL * scales[row]:
+            certified += 1
+            assert not quality.force_closure
+        # The refined starts are unit directions: each bounds epsilon on its own.
+        np.testing.assert_allclose(np.linalg.norm(starts[row], axis=1), 1.0)
+    assert certified > 0
