@@ -24,7 +24,7 @@ from typing import Optional, Sequence
 
 REPO = Path(__file__).resolve().parent.parent
 #: Benchmark modules, run in this order.
-BENCH_MODULES = ('bench.bench_core', 'bench.bench_robust')
+BENCH_MODULES = ('bench.bench_core', 'bench.bench_robust', 'bench.bench_search')
 #: Libraries whose versions the report lists.
 LIBRARIES = ('numpy', 'scipy', 'clarabel', 'osqp', 'qpsolvers', 'cvxpy', 'highspy')
 COMMAND = 'make bench'
