@@ -22,9 +22,6 @@ import itertools
 import math
 from typing import Optional, Sequence
 
-import numpy as np
-from scipy.spatial import cKDTree
-
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.contact import Contact, Grasp
 from grasp_planner.core.errors import InvalidInputError
@@ -37,6 +34,8 @@ from grasp_planner.core.search_fast import (
     SearchStats,
     wrench_blocks,
 )
+import numpy as np
+from scipy.spatial import cKDTree
 
 #: Metrics a grasp search can rank by; the score is the GraspQuality attribute of that name.
 METRICS = ('epsilon', 'volume')

@@ -32,12 +32,11 @@ import itertools
 import math
 from typing import Callable, Generic, Iterable, Iterator, Optional, Sequence, TypeVar
 
-import numpy as np
-
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Contact
 from grasp_planner.core.quality import DEFAULT_TOLERANCES
 from grasp_planner.core.wrench import contact_primitive_wrenches
+import numpy as np
 
 #: Seed of the fixed random directions (a local generator: no global random state).
 DIRECTION_SEED = 20240607
