@@ -101,7 +101,7 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> DemoSettings:
     parser.add_argument('--out', type=Path, default=Path('demo_output'),
                         help='folder for the figures (created)')
     parser.add_argument('--candidates', type=int, default=None,
-                        help='candidate contacts sampled on the surface (default 18; for two '
+                        help='candidate contacts sampled on the surface (default 30; for two '
                              'fingers, antipodal pairs giving this many contacts)')
     parser.add_argument('--seed', type=int, default=0, help='sampling seed')
     parser.add_argument('--contact-model', default=None,
@@ -120,7 +120,7 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> DemoSettings:
         parser.error('--friction must be finite and >= 0')
     model = args.contact_model or ('soft_finger' if args.fingers == 2 else 'hard_finger')
     return DemoSettings(args.mesh, args.fingers, args.friction, args.out,
-                        args.candidates if args.candidates is not None else 18, args.seed,
+                        args.candidates if args.candidates is not None else 30, args.seed,
                         model, args.torsional_friction, args.cone_edges, args.max_grasps,
                         args.timeout)
 
