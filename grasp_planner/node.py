@@ -410,7 +410,8 @@ class GraspPlannerNode(Node):
             'now_ns': self.get_clock().now().nanoseconds,
             'received': {t: received.get(t, 0) for t in INPUT_TOPICS},
             'published': {t: published.get(t, 0) for t in OUTPUT_TOPICS},
-            'busy': busy, 'diagnostics_due': any(d is not None and d <= 0 for d in due)})
+            'busy': busy, 'diagnostics_due': any(d is not None and d <= 0 for d in due),
+            'planning': self._worker.stats()})
         return response
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -732,8 +733,9 @@ class GraspPlannerNode(Node):
             level = 'error' if level == 'error' else 'warn'
         for name, age in self._planner.input_ages(now_ns).items():
             values[f'age.{name}_s'] = 'none' if age is None else age
+        # Counts of received inputs (not of planning jobs, which depend on timing: replays
+        # compare diagnostics; ~/status has the worker's counts).
         values.update({f'received.{k}': v for k, v in self.received.snapshot().items()})
-        values.update({f'planning.{k}': v for k, v in self._worker.stats().items()})
         values['rejected_total'] = self.rejections.total()
         values.update({f'rejected.{k}': v for k, v in self.rejections.snapshot().items()})
         values.update({f'problem.{k}': v for k, v in self.problems.snapshot().items()})

@@ -140,8 +140,9 @@ def render(rows: dict[str, list[dict[str, Any]]],
              f'{r["rate_hz"]:g} Hz for {r["seconds"]:g} s'),
             ('received by the node', f'{r["received"]} candidate sets '
              f'({r["dropped_by_transport"]} dropped by the best-effort, depth-5 subscription)'),
-            ('planned', f'{r["planned"]} plans; {r["superseded"]} received sets superseded in '
-             'the one-slot mailbox before a plan started'),
+            ('planned', f'{r["jobs"]} planning cycles ({r["planned"]} published plans) for '
+             f'{r["requests"]} plan requests (one per input); {r["superseded"]} requests '
+             'superseded in the one-slot mailbox by newer inputs before a cycle started'),
             ('newest input -> its output', _ms(r['newest_input_latency_s'])),
             ('output age (now - input stamp)', f'median {_ms(r["output_age_median_s"])}, '
              f'max {_ms(r["output_age_max_s"])}'),

@@ -182,7 +182,7 @@ def test_configure_activate_deactivate_cleanup(lifecycle):
     h.wait_for_wrenches(len(h.wrenches), lambda m: rows(m) == 3)
 
 
-def test_configure_fails_on_a_bad_mesh_and_invalid_parameters(lifecycle, tmp_path):
+def test_configure_fails_on_a_bad_mesh_until_a_good_one_is_set(lifecycle, tmp_path):
     h = lifecycle({'object_mesh': str(tmp_path / 'missing.stl')})
     assert not h.transition(Transition.TRANSITION_CONFIGURE)
     assert h.state() == 'unconfigured' and h.our_entities() == ([], 0)
@@ -196,7 +196,9 @@ def test_configure_fails_on_a_bad_mesh_and_invalid_parameters(lifecycle, tmp_pat
     assert h.node.planner.object_model is not None
     assert h.transition(Transition.TRANSITION_CLEANUP)
 
-    # A broken cross-field rule fails configure; a set that repairs it is accepted.
+
+def test_configure_fails_on_a_broken_rule_until_a_set_repairs_it(lifecycle):
+    # One node per test: two managed nodes of one name would both serve ~/change_state.
     bad = lifecycle({'sync_slop': 5.0, 'max_input_age': 1.0})
     assert not bad.transition(Transition.TRANSITION_CONFIGURE)
     assert bad.state() == 'unconfigured' and bad.our_entities() == ([], 0)

@@ -245,11 +245,11 @@ def test_load_newest_inputs_are_planned_with_flat_memory(tmp_path, processes):
         assert status is not None
         received = status['received']['contact_candidates']
         planned = status['published']['ranked_grasps']
+        worker = status['planning']
         ages = [t - stamp_of(m) * 1e-9 for t, m in ranked]
     finally:
         peer.close()
     dropped = sent - received
-    superseded = received - planned
     growth = rss_end - rss_start
     print(f'load: sent {sent} candidate sets at {RATE:g} Hz for {LOAD_SECONDS:g} s, node '
           f'received {received}, planned {planned}; newest input -> output '
@@ -257,11 +257,13 @@ def test_load_newest_inputs_are_planned_with_flat_memory(tmp_path, processes):
     # Loose bounds: behaviour, not speed.
     assert sent >= 0.5 * RATE * LOAD_SECONDS
     assert 0 < planned < received, 'planning was not slower than the inputs, or nothing ran'
+    assert worker['superseded'] > 0 and worker['jobs'] < worker['requests']
     assert growth < 40.0, f'RSS grew by {growth:.1f} MB'
     assert max(replies) < REPLY_TIMEOUT
     record('load', rate_hz=RATE, seconds=LOAD_SECONDS, candidates_per_set=LOAD_CANDIDATES,
            sent=sent, received=received, dropped_by_transport=dropped,
-           planned=planned, superseded=superseded,
+           planned=planned, requests=worker['requests'], jobs=worker['jobs'],
+           superseded=worker['superseded'],
            newest_input_latency_s=newest_latency,
            output_age_median_s=float(np.median(ages)), output_age_max_s=float(np.max(ages)),
            rss_start_mb=rss_start, rss_end_mb=rss_end, rss_growth_mb=growth,
