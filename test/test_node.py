@@ -411,3 +411,30 @@ def test_invalid_initial_parameters_fail_construction():
                              parameter_overrides=[Parameter('sync_slop', value=5.0)])
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_status_service_counts_inputs_and_outputs(harness):
+    import json
+    h = harness()
+    client = h.peer.create_client(Trigger, '/grasp_planner/status')
+    assert client.wait_for_service(timeout_sec=WAIT)
+
+    def status():
+        future = client.call_async(Trigger.Request())
+        assert wait_until(future.done), 'no reply from ~/status'
+        reply = future.result()
+        assert reply.success
+        return json.loads(reply.message)
+    before = status()
+    assert before['received']['object_pose'] == 0 and before['busy'] is False
+    h.publish_pose()
+    h.publish_candidates(tripod_contacts())
+    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data) > 0)
+    h.settle()
+    after = status()
+    assert after['received']['object_pose'] >= 1 and after['received']['contact_candidates'] == 1
+    assert after['published']['contact_wrenches'] >= 1 and after['busy'] is False
+    assert after['planning']['jobs'] >= 1 and after['now_ns'] > before['now_ns']
+    outputs = {'ranked_grasps', 'grasp_contacts', 'grasp_scores', 'contact_wrenches',
+               'markers', 'diagnostics'}
+    assert set(after['published']) >= outputs
