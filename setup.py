@@ -26,6 +26,7 @@ setup(
         'numpy',
         'scipy',
         'clarabel',
+        'numba',
         'trimesh',
         'matplotlib',
     ],

@@ -5,11 +5,19 @@ The cvxpy oracles build the wrench of each contact from its frame and lever arm 
 (``f_world = R f``, ``tau = d x f_world + tau_n n``), not from the grasp map under test.
 """
 
+import importlib.util
 import math
 
 import cvxpy as cp
 from grasp_factories import antipodal_pair, planar_pair, random_rotation, tripod
-from grasp_planner.core import Contact, ContactModel, Grasp, InvalidInputError
+from grasp_planner.core import (
+    Contact,
+    ContactModel,
+    forces,
+    Grasp,
+    InvalidInputError,
+    SolverError,
+)
 from grasp_planner.core.forces import (
     _clarabel_solution,
     _clarabel_status_map,
@@ -17,6 +25,7 @@ from grasp_planner.core.forces import (
     ForceObjective,
     ForceOptimizer,
     ForceSolution,
+    ForceSolver,
     optimize_forces,
     optimize_forces_linearized,
     SolveStatus,
@@ -29,6 +38,20 @@ GRAVITY = 9.81
 #: Tolerances for checking returned solutions (Clarabel solves to 1e-8).
 CONE_TOL = 1e-6
 RESIDUAL_TOL = 1e-6
+#: ForceOptimizer's interior point optimum against Clarabel's: relative, and absolute for
+#: optima near 0 (Clarabel's absolute gap tolerance is 1e-8).
+OPTIMUM_RTOL = 1e-6
+OPTIMUM_ATOL = 1e-8
+
+HAS_NUMBA = importlib.util.find_spec('numba') is not None
+needs_numba = pytest.mark.skipif(not HAS_NUMBA, reason='the interior point kernel needs numba')
+
+
+@pytest.fixture(scope='module', autouse=True)
+def compiled_kernel():
+    """Load the interior point kernel first, so that 'auto' optimizers use it throughout."""
+    if HAS_NUMBA:
+        forces._KERNEL.wait()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -509,28 +532,199 @@ def test_feasibility_agrees_with_cvxpy():
 # ForceOptimizer
 
 
+@pytest.mark.parametrize('solver', ['clarabel', pytest.param('interior_point', marks=needs_numba)])
 @pytest.mark.parametrize('objective', list(ForceObjective))
 @pytest.mark.parametrize('name', ['box_soft', 'mixed', 'planar'])
-def test_optimizer_equals_optimize_forces_and_does_not_drift(name, objective):
+def test_optimizer_equals_optimize_forces_and_does_not_drift(name, objective, solver):
     grasp = ORACLE_GRASPS[name]()
-    optimizer = ForceOptimizer(grasp, objective, max_normal_force=30.0)
+    optimizer = ForceOptimizer(grasp, objective, max_normal_force=30.0, solver=solver)
     assert optimizer.grasp is grasp and optimizer.objective is objective
-    assert optimizer.max_normal_force == 30.0
+    assert optimizer.max_normal_force == 30.0 and optimizer.solver == solver
     wrenches = random_wrenches(grasp, 15, seed=9, scale=8.0)
     first = [optimizer.solve(w) for w in wrenches]
     assert {s.status for s in first} >= {SolveStatus.OPTIMAL}
     for wrench, solution in zip(wrenches, first):
         expected = optimize_forces(grasp, wrench, objective.value, 30.0)
         assert solution.status == expected.status
-        np.testing.assert_allclose(solution.forces, expected.forces, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(solution.torsion, expected.torsion, rtol=1e-9, atol=1e-9)
-        assert solution.objective == pytest.approx(expected.objective, rel=1e-9, abs=1e-12)
+        if solver == 'clarabel':
+            # The same solver on the same data: bit for bit.
+            assert solution.solver == 'clarabel'
+            np.testing.assert_allclose(solution.forces, expected.forces, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(solution.torsion, expected.torsion, rtol=1e-9,
+                                       atol=1e-9)
+            assert solution.objective == pytest.approx(expected.objective, rel=1e-9, abs=1e-12)
+        else:
+            # Another method: the same optimum (the min-max forces need not be unique).
+            assert solution.objective == pytest.approx(expected.objective, rel=OPTIMUM_RTOL,
+                                                       abs=OPTIMUM_ATOL)
         if solution.ok:
             assert_valid_solution(grasp, solution, wrench, 30.0)
     again = [optimizer.solve(w) for w in wrenches[::-1]][::-1]
     for a, b in zip(first, again):
         assert a.status == b.status
         np.testing.assert_array_equal(a.forces, b.forces)
+    assert optimizer.fallback_count == 0
+
+
+def random_instance(rng):
+    """
+    Return a random (grasp, wrench, objective, max_normal_force) of every kind.
+
+    2 to 5 contacts on a 5 cm sphere or circle (a fifth planar), inward normals tilted at
+    random, any contact model, friction mostly 0.1 to 1.5 but also 0 and below 0.1, torsional
+    friction to 0.02; wrenches of forces to about 15 N (and zero); bounds of 2 to 40 N or none.
+    About half the instances are infeasible.
+    """
+    planar = rng.random() < 0.2
+    contacts = []
+    for _ in range(int(rng.integers(2, 6))):
+        if planar:
+            angle = rng.uniform(0.0, 2.0 * math.pi)
+            outward = np.array([math.cos(angle), math.sin(angle)])
+            contacts.append(Contact(0.05 * outward, -outward + 0.3 * rng.normal(size=2),
+                                    float(rng.uniform(0.0, 1.2)),
+                                    str(rng.choice(['frictionless', 'hard_finger']))))
+            continue
+        outward = rng.normal(size=3)
+        outward /= np.linalg.norm(outward)
+        model = str(rng.choice(['frictionless', 'hard_finger', 'soft_finger'],
+                               p=[0.15, 0.55, 0.3]))
+        friction = float(rng.choice([0.0, rng.uniform(0.01, 0.1), rng.uniform(0.1, 1.5)],
+                                    p=[0.05, 0.1, 0.85]))
+        contacts.append(Contact(0.05 * outward, -outward + 0.3 * rng.normal(size=3), friction,
+                                model, float(rng.uniform(0.0, 0.02))))
+    grasp = Grasp(contacts, center_of_mass=rng.normal(size=2 if planar else 3) * 0.01)
+    size = float(rng.choice([0.0, 0.1, 1.0, 3.0], p=[0.05, 0.2, 0.5, 0.25]))
+    wrench = random_wrenches(grasp, 1, int(rng.integers(2 ** 31)), scale=5.0 * size)[0]
+    objective = str(rng.choice([o.value for o in ForceObjective]))
+    bound = None if rng.random() < 0.5 else float(rng.uniform(2.0, 40.0))
+    return grasp, wrench, objective, bound
+
+
+@needs_numba
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_interior_point_matches_clarabel_on_random_instances(seed):
+    # The fast path against the one-shot Clarabel SOCP: the same status, the same optimum
+    # to 1e-6, every solution feasible, and nearly all answered without Clarabel.
+    rng = np.random.default_rng(seed)
+    answered = 0
+    statuses = set()
+    count = 150
+    for _ in range(count):
+        grasp, wrench, objective, bound = random_instance(rng)
+        optimizer = ForceOptimizer(grasp, objective, bound, solver='interior_point')
+        fast = optimizer.solve(wrench)
+        exact = optimize_forces(grasp, wrench, objective, bound)
+        answered += fast.solver == 'interior_point'
+        assert optimizer.fallback_count == (fast.solver == 'clarabel')
+        statuses.add(fast.status)
+        if exact.status == 'numerical_error':
+            # Clarabel gives up on some wrenches outside the range of a degenerate grasp map;
+            # cvxpy agrees that they are infeasible.
+            assert fast.status == 'infeasible'
+            assert not CvxpyModel(grasp, max_normal_force=bound).feasible(wrench)
+            continue
+        assert fast.status == exact.status
+        if fast.ok:
+            assert_valid_solution(grasp, fast, wrench, bound)
+            assert fast.objective == pytest.approx(exact.objective, rel=OPTIMUM_RTOL,
+                                                   abs=OPTIMUM_ATOL)
+        else:
+            assert_zero_solution(fast, grasp, wrench, 'infeasible')
+    assert statuses == {SolveStatus.OPTIMAL, SolveStatus.INFEASIBLE}
+    assert answered >= 0.97 * count
+
+
+@needs_numba
+def test_interior_point_certifies_infeasibility_itself():
+    # A frictionless pair cannot carry a weight (the wrench is outside the range of G), a bound
+    # below the needed squeeze leaves a feasible-looking but empty set (a Farkas certificate),
+    # and a hard pair cannot twist about its axis (rank-deficient G).
+    mu, mass = 0.5, 1.0
+    needed = mass * GRAVITY / (2.0 * mu)
+    cases = [
+        (antipodal_pair(model='frictionless'), weight(mass), None),
+        (antipodal_pair(mu), weight(mass), 0.99 * needed),
+        (tripod(0.3), weight(mass), 1.0),
+        (antipodal_pair(mu), [0.0, 0.0, 0.0, 0.03, 0.0, 0.0], None),
+    ]
+    for grasp, wrench, bound in cases:
+        for objective in ForceObjective:
+            optimizer = ForceOptimizer(grasp, objective, bound, solver='interior_point')
+            solution = optimizer.solve(wrench)
+            assert_zero_solution(solution, grasp, wrench, 'infeasible')
+            assert solution.solver == 'interior_point' and optimizer.fallback_count == 0
+            assert optimize_forces(grasp, wrench, objective, bound).status == 'infeasible'
+    # Just above the needed squeeze, feasible again.
+    feasible = ForceOptimizer(antipodal_pair(mu), max_normal_force=1.01 * needed,
+                              solver='interior_point').solve(weight(mass))
+    assert_valid_solution(antipodal_pair(mu), feasible, weight(mass), 1.01 * needed)
+    assert feasible.objective == pytest.approx(mass * GRAVITY / 2 * math.sqrt(1 + mu ** -2),
+                                               rel=1e-6)
+
+
+@needs_numba
+def test_undecided_solves_fall_back_to_clarabel(monkeypatch):
+    # With one iteration allowed the interior point method cannot decide: Clarabel answers,
+    # and the optimizer counts it.
+    monkeypatch.setattr(forces, 'INTERIOR_POINT_MAX_ITERATIONS', 1)
+    grasp = box_grasp()
+    optimizer = ForceOptimizer(grasp, solver='interior_point')
+    wrenches = random_wrenches(grasp, 3, seed=12)
+    for count, wrench in enumerate(wrenches, start=1):
+        solution = optimizer.solve(wrench)
+        expected = optimize_forces(grasp, wrench)
+        assert solution.solver == 'clarabel' and optimizer.fallback_count == count
+        np.testing.assert_array_equal(solution.forces, expected.forces)
+        assert_valid_solution(grasp, solution, wrench)
+
+
+@needs_numba
+def test_determined_forces_need_no_iterations():
+    # Three planar frictionless contacts and the feasibility objective: G is square and
+    # invertible, so G f = w fixes the forces and the answer is a check of f_n >= 0.
+    grasp = Grasp([Contact([1.0, 0.0], [-1.0, 0.3], model='frictionless'),
+                   Contact([-1.0, 0.0], [1.0, 0.3], model='frictionless'),
+                   Contact([0.0, -1.0], [0.2, 1.0], model='frictionless')])
+    matrix = np.column_stack([[*c.normal, c.position[0] * c.normal[1] - c.position[1] *
+                               c.normal[0]] for c in grasp.contacts])
+    optimizer = ForceOptimizer(grasp, 'feasibility', solver='interior_point')
+    wrench = matrix @ [1.0, 2.0, 3.0]
+    solution = optimizer.solve(wrench)
+    assert_valid_solution(grasp, solution, wrench)
+    assert solution.solver == 'interior_point' and solution.iterations == 0
+    np.testing.assert_allclose(solution.normal_forces, [1.0, 2.0, 3.0], rtol=1e-12)
+    pulled = matrix @ [1.0, -1.0, 3.0]
+    assert_zero_solution(optimizer.solve(pulled), grasp, pulled, 'infeasible')
+    assert optimize_forces(grasp, pulled, 'feasibility').status == 'infeasible'
+
+
+@needs_numba
+def test_auto_uses_the_interior_point_kernel_once_compiled():
+    grasp = tripod(0.5)
+    solution = ForceOptimizer(grasp).solve(weight(1.0))
+    assert solution.solver == 'interior_point' and solution.iterations > 0
+    assert ForceOptimizer(grasp).solver is ForceSolver.AUTO
+    assert ForceOptimizer(grasp, solver='clarabel').solve(weight(1.0)).solver == 'clarabel'
+    assert optimize_forces(grasp, weight(1.0)).solver == 'clarabel'
+    assert optimize_forces_linearized(grasp, weight(1.0)).solver == 'osqp'
+
+
+def test_auto_solves_with_clarabel_while_the_kernel_is_unavailable(monkeypatch):
+    monkeypatch.setattr(forces._KERNEL, 'get', lambda: None)
+    grasp = tripod(0.5)
+    optimizer = ForceOptimizer(grasp)
+    solution = optimizer.solve(weight(1.0))
+    assert_valid_solution(grasp, solution, weight(1.0))
+    assert solution.solver == 'clarabel' and optimizer.fallback_count == 0
+
+
+def test_an_unavailable_kernel_is_an_error_for_interior_point(monkeypatch):
+    kernel = forces._InteriorPointKernel()
+    monkeypatch.setattr(kernel, '_load', lambda: kernel._ready.set())
+    monkeypatch.setattr(forces, '_KERNEL', kernel)
+    with pytest.raises(SolverError, match='interior point kernel is unavailable'):
+        ForceOptimizer(tripod(0.5), solver='interior_point')
 
 
 def test_optimizer_accepts_lists_and_reports_timings():
@@ -648,6 +842,15 @@ def test_every_solution_is_feasible_or_finite_zeros(grasp, wrench, objective, bo
         assert_valid_solution(grasp, solution, wrench, bound)
     else:
         assert_zero_solution(solution, grasp, wrench, 'infeasible')
+    if HAS_NUMBA:
+        fast = ForceOptimizer(grasp, objective, bound, solver='interior_point').solve(wrench)
+        assert fast.status == solution.status
+        if fast.ok:
+            assert_valid_solution(grasp, fast, wrench, bound)
+            assert fast.objective == pytest.approx(solution.objective, rel=OPTIMUM_RTOL,
+                                                   abs=OPTIMUM_ATOL)
+        else:
+            assert_zero_solution(fast, grasp, wrench, 'infeasible')
 
 
 class _FakeResult:
@@ -745,6 +948,12 @@ def test_bad_objective_is_rejected(objective):
         optimize_forces(tripod(0.5), np.zeros(6), objective)
     with pytest.raises(InvalidInputError, match='objective'):
         ForceOptimizer(tripod(0.5), objective)
+
+
+@pytest.mark.parametrize('solver', ['ipm', '', None, 'osqp'])
+def test_bad_solver_is_rejected(solver):
+    with pytest.raises(InvalidInputError, match='solver'):
+        ForceOptimizer(tripod(0.5), solver=solver)
 
 
 def test_bad_grasp_and_cone_edges_are_rejected():

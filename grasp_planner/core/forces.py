@@ -26,6 +26,7 @@ import dataclasses
 from dataclasses import dataclass
 import enum
 import math
+import threading
 import time
 from typing import Any, Optional, Union
 import warnings
@@ -72,6 +73,14 @@ class ForceObjective(str, enum.Enum):
     FEASIBILITY = 'feasibility'
 
 
+class ForceSolver(str, enum.Enum):
+    """The solver choice of :class:`ForceOptimizer`; the string values are accepted."""
+
+    AUTO = 'auto'
+    INTERIOR_POINT = 'interior_point'
+    CLARABEL = 'clarabel'
+
+
 @dataclass(frozen=True, eq=False)
 class ForceSolution:
     """
@@ -102,6 +111,9 @@ class ForceSolution:
         Wall time: problem set-up and solve for :func:`optimize_forces` and
         :func:`optimize_forces_linearized`, data update and solve for
         :meth:`ForceOptimizer.solve`.
+    solver : str
+        The solver that answered: 'clarabel', 'interior_point' (:class:`ForceOptimizer`'s
+        compiled method) or 'osqp' (:func:`optimize_forces_linearized`).
 
     Every array is finite and read-only. For 'min_max_force' the optimal forces of the
     contacts that are not the most loaded need not be unique: the solver returns one optimum.
@@ -117,6 +129,7 @@ class ForceSolution:
     residual: float
     iterations: int = 0
     solve_time: float = 0.0
+    solver: str = 'clarabel'
 
     @property
     def ok(self) -> bool:
@@ -141,6 +154,14 @@ def _check_objective(objective: Union[ForceObjective, str]) -> ForceObjective:
         choices = ', '.join(o.value for o in ForceObjective)
         raise InvalidInputError(
             f'objective must be one of {choices}, got {objective!r}') from error
+
+
+def _check_solver(solver: Union[ForceSolver, str]) -> ForceSolver:
+    try:
+        return ForceSolver(solver)
+    except ValueError as error:
+        choices = ', '.join(s.value for s in ForceSolver)
+        raise InvalidInputError(f'solver must be one of {choices}, got {solver!r}') from error
 
 
 def _check_max_normal_force(max_normal_force: Optional[float]) -> Optional[float]:
@@ -247,7 +268,7 @@ def _objective_value(objective: ForceObjective, forces: FloatArray) -> float:
 
 def _make_solution(layout: _Layout, objective: ForceObjective, status: SolveStatus,
                    padded: Optional[FloatArray], wrench: FloatArray, iterations: int,
-                   solve_time: float) -> ForceSolution:
+                   solve_time: float, solver: str = 'clarabel') -> ForceSolution:
     """
     Assemble a ForceSolution from the padded stacked variables (None: zero forces).
 
@@ -271,7 +292,7 @@ def _make_solution(layout: _Layout, objective: ForceObjective, status: SolveStat
     for array in (forces, torsion, world_forces, world_torsion):
         array.setflags(write=False)
     return ForceSolution(status, forces, torsion, world_forces, world_torsion, value, residual,
-                         int(iterations), float(solve_time))
+                         int(iterations), float(solve_time), solver)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -287,12 +308,16 @@ class _Socp:
     cone per friction cone and per epigraph constraint ``||f_i|| <= s``.
     """
 
-    P: Any                 # (V, V) scipy CSC, upper triangle
+    P: tuple[IntArray, IntArray, FloatArray]   # (V, V) upper triangle: unique triplets
     q: FloatArray          # (V,)
-    A: Any                 # (M, V) scipy CSC
+    A: tuple[IntArray, IntArray, FloatArray]   # (M, V): unique triplets
     b: FloatArray          # (M,) with zeros in the n wrench rows
     cones: list[Any]
     wrench_rows: int       # n
+    zero_rows: int         # the n wrench rows and the rows fixing variables to 0
+    nonnegative_rows: int
+    soc_dims: tuple[int, ...]
+    implied_rows: tuple[int, ...]   # nonnegative rows f_z >= 0 implied by a friction cone
 
 
 class _Rows:
@@ -323,6 +348,7 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
     zero = _Rows()
     nonneg = _Rows()
     socs: list[_Rows] = []
+    implied: list[int] = []
     for cols, contact in zip(contact_force_slices(grasp.contacts), grasp.contacts):
         start = cols.start
         mu = contact.friction
@@ -358,7 +384,9 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
             else:
                 zero.add([(torsion, 1.0)])
         # Explicit even where mu f_z >= ||f_t|| implies it: with a tiny mu the cone's tolerance
-        # would let f_z go negative.
+        # would let f_z go negative. The interior point method drops it where mu is not tiny.
+        if contact.model is not ContactModel.FRICTIONLESS and mu >= IMPLIED_NORMAL_FRICTION:
+            implied.append(len(nonneg.rhs))
         nonneg.add([(normal, -1.0)])
         if max_normal_force is not None:
             nonneg.add([(normal, 1.0)], max_normal_force)
@@ -379,6 +407,7 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
     val_blocks = [matrix.reshape(-1), np.asarray(zero.vals)]
     rhs_blocks = [np.zeros(n), np.asarray(zero.rhs)]
     offset = n + len(zero.rhs)
+    zero_rows = offset
     cones: list[Any] = [clarabel.ZeroConeT(offset)]
     blocks = [nonneg] + socs
     for index, block in enumerate(blocks):
@@ -391,18 +420,27 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
         offset += len(block.rhs)
         cones.append(clarabel.NonnegativeConeT(len(block.rhs)) if index == 0
                      else clarabel.SecondOrderConeT(len(block.rhs)))
-    a_matrix = _csc(np.concatenate(row_blocks), np.concatenate(col_blocks),
-                    np.concatenate(val_blocks), (offset, num_vars))
+    # Triplets: Clarabel gets CSC matrices (built only when a Clarabel solver is), the interior
+    # point method dense ones.
+    a_matrix = (np.concatenate(row_blocks), np.concatenate(col_blocks),
+                np.concatenate(val_blocks))
     q = np.zeros(num_vars)
     if epigraph:
         q[s_col] = 1.0
     if objective is ForceObjective.MIN_SUM_SQUARES:
         squared = np.sort(layout.force_index[layout.force_index < total])
-        p_matrix = _csc(squared, squared, np.full(squared.shape, 2.0), (num_vars, num_vars))
+        p_matrix = (squared, squared, np.full(squared.shape, 2.0))
     else:
-        p_matrix = _csc(np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0),
-                        (num_vars, num_vars))
-    return _Socp(p_matrix, q, a_matrix, np.concatenate(rhs_blocks), cones, n)
+        p_matrix = (np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0))
+    return _Socp(p_matrix, q, a_matrix, np.concatenate(rhs_blocks), cones, n, zero_rows,
+                 len(nonneg.rhs), tuple(len(cone.rhs) for cone in socs), tuple(implied))
+
+
+def _dense(triplets: tuple[IntArray, IntArray, FloatArray], shape: tuple[int, int]) -> FloatArray:
+    """Dense matrix from unique triplets."""
+    matrix = np.zeros(shape)
+    matrix[triplets[0], triplets[1]] = triplets[2]
+    return matrix
 
 
 def _csc(rows: IntArray, cols: IntArray, vals: FloatArray, shape: tuple[int, int]) -> Any:
@@ -440,15 +478,287 @@ def _clarabel_status_map() -> dict[Any, SolveStatus]:
     }
 
 
+#: Stopping tolerance of ForceOptimizer's interior point method: primal and dual residuals
+#: (relative) and duality gap (absolute or relative), tighter than Clarabel's.
+INTERIOR_POINT_TOLERANCE = 1e-9
+#: When the method cannot go on (a singular Newton system, the iteration limit), its last
+#: iterate still counts as optimal at this tolerance, Clarabel's own.
+INTERIOR_POINT_REDUCED_TOLERANCE = CLARABEL_TOLERANCE
+#: A dual iterate z with ||G'z|| at most this times -h'z certifies infeasibility.
+INFEASIBILITY_CERTIFICATE_TOLERANCE = 1e-10
+#: A wrench whose part outside the range of the wrench equation exceeds this fraction of
+#: max(1, ||w||) is infeasible without a solve.
+CONSISTENCY_TOLERANCE = 1e-9
+#: Interior point iterations before Clarabel takes over.
+INTERIOR_POINT_MAX_ITERATIONS = 60
+#: Singular values of the wrench equation below this fraction of the largest count as zero.
+RANK_TOLERANCE = 1e-10
+#: From this friction coefficient on, the interior point method of ForceOptimizer leaves out
+#: the row f_z >= 0 that the friction cone implies (mu f_z >= ||f_t||): its iterates are inside
+#: the cone, and a residual r of that cone bounds f_z below by -r / mu.
+IMPLIED_NORMAL_FRICTION = 0.1
+
+_IPM_OBJECTIVES = {
+    ForceObjective.MIN_MAX_FORCE: 0,
+    ForceObjective.MIN_SUM_SQUARES: 1,
+    ForceObjective.FEASIBILITY: 2,
+}
+
+
+def _pack(cone_matrix: Any, cone_offset: Any, wrench_map: Any, hessian: Any, cost: Any,
+          cost_map: Any, constant_map: Any, start: Any, start_map: Any, null_basis: Any,
+          particular: Any, equality: Any, outputs: Any, nonnegative: int, soc_dims: Any,
+          force_index: Any, torsion_index: Any, objective: int) -> tuple[Any, Any]:
+    """
+    Pack one reduced problem into the float and integer arrays that _socp_ipm.solve reads.
+
+    Parameters
+    ----------
+    cone_matrix : (m, n) float
+        G of the reduced problem: rows nonnegative first, then each second-order cone.
+    cone_offset : (m,) float
+        h0.
+    wrench_map : (m, nw) float
+        Hw: ``h(w) = h0 - Hw w``.
+    hessian : (n, n) float
+        P (symmetric; zeros for a linear objective).
+    cost : (n,) float
+        c0.
+    cost_map : (n, nw) float
+        Cw: ``c(w) = c0 + Cw w``.
+    constant_map : (nw, nw) float
+        K of the objective's constant part ``w'K w`` (the cost of x_p), for relative gaps.
+    start : (n + 2m,) float
+        The starting point ``(y, s, z) = start + start_map w`` before s and z are shifted into
+        K (linear in w: see :func:`_starting_point`).
+    start_map : (n + 2m, nw) float
+        Its linear part.
+    null_basis : (V, n_null) float
+        The null-space basis of the equality rows on the V contact variables; the reduced
+        variables are its coefficients followed by the epigraph variable, if any.
+    particular : (V, nw) float
+        ``x_p(w) = particular @ w``.
+    equality : (ne, V) float
+        The equality rows E (wrench rows first, then rows fixing variables to zero).
+    outputs : (6k + nw, V + 1) float
+        Maps the padded contact variables to object-frame forces, torsions and G f.
+    nonnegative : int
+        l, the number of nonnegative rows.
+    soc_dims : sequence of int
+        The dimensions of the second-order cones, in row order.
+    force_index : (k, 3) int
+        Indices into the padded contact variables of each contact's (x, y, z) force.
+    torsion_index : (k,) int
+        Indices into the padded contact variables of each contact's torsion.
+    objective : int
+        0 ('min_max_force'), 1 ('min_sum_squares') or 2 ('feasibility').
+
+    Returns
+    -------
+    (floats, ints) : (float64 array, int64 array)
+
+    """
+    g = np.ascontiguousarray(cone_matrix, dtype=np.float64)
+    m, n = g.shape
+    dims = np.asarray(soc_dims, dtype=np.int64)
+    tolerances = [INTERIOR_POINT_TOLERANCE, INTERIOR_POINT_REDUCED_TOLERANCE,
+                  INFEASIBILITY_CERTIFICATE_TOLERANCE, CONSISTENCY_TOLERANCE]
+    floats = np.concatenate([
+        tolerances, g.ravel(), np.ravel(cone_offset), np.ravel(wrench_map), np.ravel(hessian),
+        np.ravel(cost), np.ravel(cost_map), np.ravel(constant_map), np.ravel(start),
+        np.ravel(start_map), np.ravel(null_basis),
+        np.ravel(particular), np.ravel(equality), np.ravel(outputs),
+    ]).astype(np.float64)
+    count = np.asarray(force_index).shape[0]
+    # The header in the order of _socp_ipm's _M, _N, _VARS, _NW, _K, _NE, _NL, _NSOC, _OBJ,
+    # _ITER, _NULL.
+    header = [m, n, np.asarray(null_basis).shape[0], np.asarray(particular).shape[1], count,
+              np.asarray(equality).shape[0], nonnegative, dims.shape[0], objective,
+              INTERIOR_POINT_MAX_ITERATIONS, np.asarray(null_basis).shape[1]]
+    ints = np.concatenate([np.asarray(header, dtype=np.int64), dims,
+                           np.ravel(force_index), np.ravel(torsion_index)]).astype(np.int64)
+    return floats, ints
+
+
+def _starting_point(cone_matrix: Any, hessian: Any, cone_offset: Any, cost: Any,
+                    quadratic: bool) -> Any:
+    """
+    Return CVXOPT's starting point ``(y, s, z)`` before the shift into K; linear in (h, c).
+
+    For a linear objective the least-squares primal point ``y = G^+ h``, ``s = h - G y`` and
+    the least-norm dual point of ``G'z = -c``; for a quadratic one the solution of
+    ``[P G'; G -I][y; z] = [-c; h]`` with ``s = -z``. Pseudo-inverses, so a rank-deficient G
+    still gives a point.
+
+    Parameters
+    ----------
+    cone_matrix : (m, n) float
+        G.
+    hessian : (n, n) float
+        P.
+    cone_offset : (m,) or (m, j) float
+        h (columns for several right-hand sides).
+    cost : (n,) or (n, j) float
+        c.
+    quadratic : bool
+        Whether P is used.
+
+    Returns
+    -------
+    (n + 2m,) or (n + 2m, j) float
+
+    """
+    g = np.asarray(cone_matrix, dtype=np.float64)
+    h = np.asarray(cone_offset, dtype=np.float64)
+    c = np.asarray(cost, dtype=np.float64)
+    if quadratic:
+        y = np.linalg.pinv(hessian + g.T @ g) @ (g.T @ h - c)
+        z = g @ y - h
+        s = -z
+    else:
+        inverse = np.linalg.pinv(g)
+        y = inverse @ h
+        s = h - g @ y
+        z = -inverse.T @ c
+    return np.concatenate([y, s, z])
+
+
+def _reduced_problem(socp: _Socp, layout: _Layout, objective: ForceObjective) -> Any:
+    """
+    Eliminate the equality rows of the SOCP; return the packed problem of _socp_ipm.
+
+    The contact variables are ``x = x_p(w) + N y``: N an orthonormal basis of the null space of
+    the equality rows E (the wrench equation and the rows fixing variables to 0), ``x_p =
+    E^+ [w; 0]`` (pseudo-inverse, SVD). The cone rows ``b - A x`` then become ``h(w) - G y``
+    with h linear in w, and so does the linear cost of the sum of squares.
+    """
+    num_vars = socp.q.shape[0]
+    dense = _dense(socp.A, (socp.b.shape[0], num_vars))
+    total = layout.num_variables
+    zero = socp.zero_rows
+    equality = dense[:zero, :total]
+    keep = np.ones(dense.shape[0] - zero, dtype=bool)
+    keep[list(socp.implied_rows)] = False
+    cones = dense[zero:][keep]
+    cone_rhs = socp.b[zero:][keep]
+    u, singular, vt = np.linalg.svd(equality)
+    rank = int(np.count_nonzero(singular > RANK_TOLERANCE * singular[0])) if (
+        singular.size and singular[0] > 0.0) else 0
+    null = vt[rank:].T.copy()
+    inverse = vt[:rank].T @ (u[:, :rank].T / singular[:rank, np.newaxis])
+    particular = inverse[:, :socp.wrench_rows].copy()
+    # Rows beyond the wrench rows each fix one variable to 0: make those components exact.
+    fixed = np.nonzero(np.any(equality[socp.wrench_rows:] != 0.0, axis=0))[0]
+    null[fixed] = 0.0
+    particular[fixed] = 0.0
+    extra = dense.shape[1] - total   # the epigraph variable, if any
+    basis = np.zeros((dense.shape[1], null.shape[1] + extra))
+    basis[:total, :null.shape[1]] = null
+    basis[total:, null.shape[1]:] = np.eye(extra)
+    hessian = _dense(socp.P, (num_vars, num_vars))
+    hessian = hessian + np.triu(hessian, 1).T
+    g = cones @ basis
+    h0 = cone_rhs
+    hw = cones[:, :total] @ particular
+    p = basis.T @ hessian @ basis
+    c0 = basis.T @ socp.q
+    cw = basis.T @ hessian[:, :total] @ particular
+    quadratic = objective is ForceObjective.MIN_SUM_SQUARES
+    # One call for the offset and the linear part (a column per wrench component).
+    point = _starting_point(g, p, np.column_stack([h0, -hw]), np.column_stack([c0, cw]),
+                            quadratic)
+    start = point[:, 0].copy()
+    start_map = point[:, 1:].copy()
+    return _pack(
+        g, h0, hw, p, c0, cw, 0.5 * particular.T @ hessian[:total, :total] @ particular, start,
+        start_map, null, particular, equality, layout.outputs,
+        socp.nonnegative_rows - len(socp.implied_rows),
+        socp.soc_dims, layout.force_index, layout.torsion_index, _IPM_OBJECTIVES[objective])
+
+
+class _InteriorPointKernel:
+    """
+    The compiled interior point kernel, imported once per process on a background thread.
+
+    Importing :mod:`grasp_planner.core._socp_ipm` imports numba (about 0.4 s) and compiles the
+    kernel or loads it from numba's on-disk cache: well under a second from the cache, tens of
+    seconds on a cold one (once per installation and per change of that file). The thread
+    keeps that away from the callers: until it is done, 'auto' optimizers solve with Clarabel.
+    This is the core's only process-wide state, a cache of compiled code.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._ready = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+        self._solve: Any = None
+        self._error: Optional[BaseException] = None
+
+    def get(self) -> Any:
+        """Return the kernel if it is loaded, else None (and start loading it)."""
+        if self._ready.is_set():
+            return self._solve
+        self._start()
+        return None
+
+    def wait(self, timeout: Optional[float] = None) -> Any:
+        """Return the kernel, waiting for it; raise SolverError if it cannot be loaded."""
+        self._start()
+        if not self._ready.wait(timeout):
+            raise SolverError(f'the interior point kernel was not compiled in {timeout} s')
+        if self._solve is None:
+            raise SolverError(f'the interior point kernel is unavailable: {self._error}') from (
+                self._error)
+        return self._solve
+
+    def _start(self) -> None:
+        with self._lock:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._load, daemon=True,
+                                                name='grasp_planner_interior_point')
+                self._thread.start()
+
+    def _load(self) -> None:
+        try:
+            from grasp_planner.core import _socp_ipm
+
+            self._solve = _socp_ipm.solve
+        except Exception as error:  # noqa: B902 - numba and its compiler raise anything
+            self._error = error
+        finally:
+            self._ready.set()
+
+
+_KERNEL = _InteriorPointKernel()
+
+
 class ForceOptimizer:
     """
     Problem 5.5 for one grasp, set up once and re-solved for many wrenches.
 
-    The Clarabel solver, its sparse matrices and its KKT factorization structure are built once
-    in the constructor; :meth:`solve` only overwrites the wrench rows of the constraint
-    right-hand side in place (``DefaultSolver.update(b=...)``) and re-solves. Clarabel is an
-    interior point method without warm starts, so each solve starts from Clarabel's own
-    initial point, and the answer is bit for bit that of :func:`optimize_forces`.
+    The constructor eliminates the wrench equation once: the contact variables are
+    ``x = x_p(w) + N y`` with N an orthonormal basis of the null space of the equality rows
+    (SVD) and ``x_p`` the pseudo-inverse solution, linear in w. That leaves a cone program in y
+    of half the size, with data linear in w and the same exact cones as
+    :func:`optimize_forces` (second-order friction cones, torsion limits, the normal bound; the
+    row f_z >= 0 that a friction cone with mu >= :data:`IMPLIED_NORMAL_FRICTION` implies is
+    left out). :meth:`solve` runs a compiled primal-dual interior point method on it
+    (:mod:`grasp_planner.core._socp_ipm`, the algorithm of CVXOPT's ``coneqp``) to
+    :data:`INTERIOR_POINT_TOLERANCE`, tighter than Clarabel's, so its optimum equals that of
+    :func:`optimize_forces` to Clarabel's accuracy, and ``G f = w`` holds to rounding. It
+    answers 'optimal', or 'infeasible' on a Farkas certificate (or for a wrench outside the
+    range of the grasp map). When it cannot decide (iteration limit, a singular Newton system),
+    the same problem goes to Clarabel: :attr:`fallback_count` counts those solves. Each solve
+    starts cold (interior point methods gain little from warm starts), so an answer never
+    depends on earlier calls. ``ForceSolution.solver`` says who answered.
+
+    ``solver`` chooses: 'auto' (the default) uses the interior point method once its kernel is
+    compiled, and Clarabel until then (the first optimizer of a process starts loading the
+    kernel on a background thread: under a second from numba's cache, tens of seconds on a
+    cold cache); 'interior_point' waits for the kernel in the constructor; 'clarabel' builds
+    the Clarabel solver once and overwrites the wrench rows of its right-hand side in place
+    (``DefaultSolver.update(b=...)``) on every solve, bit for bit the answer of
+    :func:`optimize_forces`.
 
     Parameters
     ----------
@@ -460,32 +770,49 @@ class ForceOptimizer:
     max_normal_force : float or None [N]
         Per-contact bound on f_z, > 0; None for unbounded (the node maps its parameter value 0
         to None).
+    solver : str or ForceSolver
+        'auto' (default), 'interior_point' or 'clarabel'.
 
     Raises
     ------
     InvalidInputError
-        (a ValueError) naming 'grasp', 'objective' or 'max_normal_force'.
+        (a ValueError) naming 'grasp', 'objective', 'max_normal_force' or 'solver'.
     SolverError
-        when Clarabel rejects the problem data.
+        when Clarabel rejects the problem data, or for 'interior_point' when the kernel cannot
+        be compiled.
 
     Notes
     -----
-    The optimizer holds a mutable solver: use one instance per thread.
+    The optimizer holds a mutable Clarabel solver: use one instance per thread. The compiled
+    kernel releases the GIL and is cached in ``__pycache__`` beside its module (or numba's
+    user-wide cache directory when that is read-only).
 
     """
 
     def __init__(self, grasp: Grasp, objective: Union[ForceObjective, str] = 'min_max_force',
-                 max_normal_force: Optional[float] = None) -> None:
+                 max_normal_force: Optional[float] = None, *,
+                 solver: Union[ForceSolver, str] = 'auto') -> None:
         self._grasp = _check_grasp(grasp)
         self._objective = _check_objective(objective)
         self._max_normal_force = _check_max_normal_force(max_normal_force)
+        self._solver_choice = _check_solver(solver)
         self._layout = _layout(grasp)
         self._socp = _build_socp(grasp, self._layout, self._objective, self._max_normal_force)
         self._statuses = _clarabel_status_map()
         self._rows = np.arange(self._socp.wrench_rows, dtype=np.intp)
-        self._solver = _new_solver(self._socp, self._socp.b)
-        if not self._solver.is_data_update_allowed():
-            raise SolverError('Clarabel does not allow data updates with these settings')
+        self._solver: Any = None
+        self._fallbacks = 0
+        self._kernel: Any = None
+        self._data: Any = None
+        self._output_size = 10 * self._layout.num_contacts + 2
+        if self._solver_choice is ForceSolver.CLARABEL:
+            self._clarabel()
+            return
+        self._data = _reduced_problem(self._socp, self._layout, self._objective)
+        if self._solver_choice is ForceSolver.INTERIOR_POINT:
+            self._kernel = _KERNEL.wait()
+        else:
+            self._kernel = _KERNEL.get()
 
     @property
     def grasp(self) -> Grasp:
@@ -502,6 +829,16 @@ class ForceOptimizer:
         """Per-contact normal force bound [N], None when unbounded."""
         return self._max_normal_force
 
+    @property
+    def solver(self) -> ForceSolver:
+        """The solver choice made in the constructor."""
+        return self._solver_choice
+
+    @property
+    def fallback_count(self) -> int:
+        """How many solves the interior point method could not decide and left to Clarabel."""
+        return self._fallbacks
+
     def solve(self, wrench: ArrayLike) -> ForceSolution:
         """
         Solve for the contact forces that apply ``wrench`` to the object.
@@ -516,6 +853,7 @@ class ForceOptimizer:
         Returns
         -------
         ForceSolution
+            ``solver`` says which solver answered.
 
         Raises
         ------
@@ -527,19 +865,57 @@ class ForceOptimizer:
         """
         target = _check_wrench(wrench, self._socp.wrench_rows)
         start = time.perf_counter()
+        if self._kernel is None and self._data is not None:
+            self._kernel = _KERNEL.get()
+        if self._kernel is not None:
+            out = np.empty(self._output_size)
+            status, iterations = self._kernel(self._data[0], self._data[1],
+                                              np.ascontiguousarray(target), out)
+            if status == 0:
+                return self._interior_point_solution(out, iterations, start)
+            if status == 1:
+                return _make_solution(self._layout, self._objective, SolveStatus.INFEASIBLE,
+                                      None, target, iterations, time.perf_counter() - start,
+                                      'interior_point')
+            self._fallbacks += 1
+        solver = self._clarabel()
         try:
-            self._solver.update(b=(self._rows, target))
-            result = self._solver.solve()
+            solver.update(b=(self._rows, target))
+            result = solver.solve()
         except Exception as error:  # noqa: B902 - Clarabel raises plain exceptions
             raise SolverError(f'Clarabel failed: {error}') from error
         elapsed = time.perf_counter() - start
         return _clarabel_solution(self._layout, self._objective, self._statuses, result,
                                   target, elapsed)
 
+    def _clarabel(self) -> Any:
+        """Return the Clarabel solver, built on first use."""
+        if self._solver is None:
+            solver = _new_solver(self._socp, self._socp.b)
+            if not solver.is_data_update_allowed():
+                raise SolverError('Clarabel does not allow data updates with these settings')
+            self._solver = solver
+        return self._solver
+
+    def _interior_point_solution(self, out: FloatArray, iterations: int,
+                                 start: float) -> ForceSolution:
+        """Wrap the kernel's output (forces, torsion, world forces and torsion, J, residual)."""
+        count = self._layout.num_contacts
+        out.setflags(write=False)
+        return ForceSolution(
+            SolveStatus.OPTIMAL, out[:3 * count].reshape(count, 3), out[3 * count:4 * count],
+            out[4 * count:7 * count].reshape(count, 3),
+            out[7 * count:10 * count].reshape(count, 3), float(out[10 * count]),
+            float(out[10 * count + 1]), int(iterations), time.perf_counter() - start,
+            'interior_point')
+
 
 def _new_solver(socp: _Socp, rhs: FloatArray) -> Any:
     try:
-        return clarabel.DefaultSolver(socp.P, socp.q, socp.A, rhs, socp.cones,
+        num_vars = socp.q.shape[0]
+        p_matrix = _csc(*socp.P, (num_vars, num_vars))
+        a_matrix = _csc(*socp.A, (socp.b.shape[0], num_vars))
+        return clarabel.DefaultSolver(p_matrix, socp.q, a_matrix, rhs, socp.cones,
                                       _clarabel_settings())
     except Exception as error:  # noqa: B902 - Clarabel raises plain exceptions
         raise SolverError(f'Clarabel rejected the problem: {error}') from error
@@ -608,7 +984,7 @@ def optimize_forces(grasp: Grasp, wrench: ArrayLike,
     start = time.perf_counter()
     # The same path as a ForceOptimizer (build with zero wrench rows, update, solve), so both
     # give bit-identical answers.
-    solution = ForceOptimizer(grasp, objective, max_normal_force).solve(wrench)
+    solution = ForceOptimizer(grasp, objective, max_normal_force, solver='clarabel').solve(wrench)
     return dataclasses.replace(solution, solve_time=time.perf_counter() - start)
 
 
@@ -756,4 +1132,4 @@ def optimize_forces_linearized(grasp: Grasp, wrench: ArrayLike, cone_edges: int 
                            0.0)
     iterations = int(getattr(info, 'iter', 0))
     return _make_solution(layout, ForceObjective.MIN_SUM_SQUARES, status, padded, target,
-                          iterations, elapsed)
+                          iterations, elapsed, 'osqp')
