@@ -20,13 +20,12 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
-
 from grasp_planner.bandit import BanditStateError
 from grasp_planner.node import GraspPlannerNode, LATCHED_QOS, spin
 from grasp_planner.parameters import InvalidParameterError
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 
 
 class GraspPlannerLifecycleNode(LifecycleNodeMixin, GraspPlannerNode):

@@ -30,28 +30,6 @@ from typing import Any, Callable, Iterator, Optional
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
-import msg_adapters
-from msg_adapters import RejectedInput, Transform
-import numpy as np
-import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    qos_profile_sensor_data,
-    QoSProfile,
-    ReliabilityPolicy,
-)
-from rcl_interfaces.msg import SetParametersResult
-from sensor_msgs.msg import PointCloud2
-from shape_msgs.msg import Mesh
-from std_msgs.msg import Bool, Float64MultiArray, Header
-from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
-
 from grasp_planner.bandit import BanditStateError
 from grasp_planner.core.mesh import DEFAULT_MAX_FACES, ObjectModel
 from grasp_planner.parameters import (
@@ -74,6 +52,27 @@ from grasp_planner.planner import (
     PlanResult,
     PlanStatus,
 )
+import msg_adapters
+from msg_adapters import RejectedInput, Transform
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    qos_profile_sensor_data,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from sensor_msgs.msg import PointCloud2
+from shape_msgs.msg import Mesh
+from std_msgs.msg import Bool, Float64MultiArray, Header
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 #: Inputs: best effort matches both best-effort (sensor) and reliable publishers.
 INPUT_QOS = qos_profile_sensor_data

@@ -21,7 +21,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Header
-from test_node import tripod_contacts, wait_until, WAIT
+from test_node import tripod_contacts, WAIT, wait_until
 
 OURS = ('/grasp_planner/', '/diagnostics')
 

@@ -31,8 +31,8 @@ from grasp_planner.node import INPUT_QOS, LATCHED_QOS
 import msg_adapters
 import numpy as np
 import pytest
-import rclpy
 from rcl_interfaces.srv import GetParameters
+import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from reliability_record import record
 from std_msgs.msg import Float64MultiArray, Header

@@ -7,7 +7,7 @@ that ignored the model would hold the weight about the wrong point.
 """
 
 from grasp_planner.planner import STANDARD_GRAVITY
-from mesh_fixtures import box_arrays, box_volume, BOX_CENTER, write_box_stl
+from mesh_fixtures import box_arrays, BOX_CENTER, box_volume, write_box_stl
 import msg_adapters
 import numpy as np
 import pytest

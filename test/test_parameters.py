@@ -1,6 +1,6 @@
 """The parameter table: validation, descriptors, generated docs and config files."""
 
-from dataclasses import FrozenInstanceError, fields
+from dataclasses import fields, FrozenInstanceError
 import math
 import pathlib
 import subprocess

@@ -5,8 +5,8 @@ import time
 
 from grasp_factories import antipodal_pair, random_rotation, tripod
 from grasp_planner.core import Contact
-from grasp_planner.parameters import from_values
 from grasp_planner.core.mesh import object_model_from_arrays
+from grasp_planner.parameters import from_values
 from grasp_planner.planner import (
     automatic_torque_scale,
     DEFAULT_OBJECT_MASS,
@@ -18,7 +18,7 @@ from grasp_planner.planner import (
     sample_model_candidates,
     STANDARD_GRAVITY,
 )
-from mesh_fixtures import box_arrays, box_volume, BOX_CENTER
+from mesh_fixtures import box_arrays, BOX_CENTER, box_volume
 import numpy as np
 import pytest
 

@@ -32,7 +32,7 @@ from reliability_record import record
 from sensor_msgs.msg import PointCloud2, PointField
 from shape_msgs.msg import Mesh
 from std_msgs.msg import Float64MultiArray, Header
-from test_node import Harness, tripod_contacts, wait_until, WAIT
+from test_node import Harness, tripod_contacts, WAIT, wait_until
 
 DOC = pathlib.Path(__file__).resolve().parents[1] / 'docs' / 'reliability.md'
 #: Far beyond any test's duration, so the shared node never withdraws its target by age.
@@ -507,6 +507,7 @@ def test_a_core_failure_publishes_nothing(harness, monkeypatch):
 
 def test_a_non_finite_solution_is_never_published(harness, monkeypatch):
     class NanOptimizer(planner_module.ForceOptimizer):
+
         def solve(self, wrench):
             solution = super().solve(wrench)
             return replace(solution, world_forces=np.full_like(solution.world_forces, np.nan))
