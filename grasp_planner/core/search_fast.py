@@ -88,7 +88,8 @@ class WrenchBlocks:
     support : (N, D) float
         ``support[c, d] = max_j directions[d] . blocks[c, j]``.
     opposing : (N, n) float
-        Unit vectors opposing each candidate's mean wrench (zeros for a zero mean).
+        Unit vectors opposing each candidate's mean wrench (never zero: the mean force has
+        the unit normal component).
     opposing_support : (N, N) float
         ``opposing_support[a, c]``: support of candidate c's block on ``opposing[a]``.
     pair_directions : (N, N, n) float
@@ -170,9 +171,17 @@ def fixed_directions(dim: int) -> FloatArray:
 
 
 def _normalized_rows(vectors: FloatArray) -> FloatArray:
+    """
+    Return the rows scaled to unit length; a zero row becomes the first axis.
+
+    Every direction must be a unit vector: the zero vector would have support 0 and
+    "certify" any set.
+    """
     norms = np.linalg.norm(vectors, axis=-1, keepdims=True)
-    safe = np.where(norms > 0.0, norms, 1.0)
-    return np.asarray(vectors / safe, dtype=np.float64)
+    zero = norms[..., 0] == 0.0
+    unit = vectors / np.where(zero[..., None], 1.0, norms)
+    unit[zero] = np.eye(vectors.shape[-1])[0]
+    return np.asarray(unit, dtype=np.float64)
 
 
 def _pair_directions(blocks: FloatArray) -> tuple[FloatArray, FloatArray]:
