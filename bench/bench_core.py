@@ -250,7 +250,7 @@ def force_table(repeats: int, wrench_count: int) -> str:
     for count in CONTACT_COUNTS:
         grasp = sphere_grasp(count)
         wrenches = list(sample_wrenches(wrench_count, seed=count))
-        optimizer = ForceOptimizer(grasp)
+        optimizer = ForceOptimizer(grasp, solver='interior_point')
         baseline = CvxpyForces(grasp)
         # cvxpy's build + solve is slow: time it on fewer wrenches, each against ours.
         one_shot, built = median_call_times(
@@ -327,7 +327,9 @@ def run(quick: bool = False) -> str:
         '',
         '### Exact force optimization: `optimize_forces` and `ForceOptimizer.solve`',
         '',
-        'Objective min max_i ||f_i||. Baselines: the same SOCP in cvxpy (Clarabel backend), '
+        'Objective min max_i ||f_i||; `ForceOptimizer.solve` is its compiled interior point '
+        'method (details in the section on repeated force optimization). Baselines: the same '
+        'SOCP in cvxpy (Clarabel backend), '
         'built and solved on every call; and one cvxpy problem with the wrench as a '
         "`cp.Parameter`, re-solved. The last column compares our optimum with cvxpy's.",
         '',
