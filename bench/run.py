@@ -24,9 +24,10 @@ from typing import Optional, Sequence
 
 REPO = Path(__file__).resolve().parent.parent
 #: Benchmark modules, run in this order.
-BENCH_MODULES = ('bench.bench_core', 'bench.bench_robust', 'bench.bench_search')
+BENCH_MODULES = ('bench.bench_core', 'bench.bench_robust', 'bench.bench_search',
+                 'bench.bench_forces', 'bench.bench_node')
 #: Libraries whose versions the report lists.
-LIBRARIES = ('numpy', 'scipy', 'clarabel', 'osqp', 'qpsolvers', 'cvxpy', 'highspy')
+LIBRARIES = ('numpy', 'scipy', 'clarabel', 'numba', 'osqp', 'qpsolvers', 'cvxpy', 'highspy')
 COMMAND = 'make bench'
 
 
