@@ -34,7 +34,7 @@ from grasp_planner.core.quality import evaluate_wrenches, QualityTolerances
 import numpy as np
 import pytest
 from scipy.optimize import linprog
-from scipy.spatial import QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 FRICTIONLESS = ContactModel.FRICTIONLESS
 
@@ -706,3 +706,29 @@ def test_search_invalid_candidates_name_the_field():
         rank_grasps([tripod().contacts[0], 'not a contact'])
     with pytest.raises(InvalidInputError, match='candidates'):
         rank_grasps([tripod().contacts[0], planar_triangle().contacts[0]])
+
+
+def test_closure_lp_settles_when_the_simplex_ends_undecided():
+    # HiGHS's dual simplex reports 'model_status is Unknown' on this soft-finger triple; the
+    # origin is 0.119 R outside the hull (qhull's facet offsets and an NNLS fit agree), so the
+    # answer must be a clean 'not in closure', not an error.
+    mu, gamma = 0.3352831436186212, 0.23514831774228795
+    contacts = [
+        Contact([-0.25427170985873676, -0.03221964446637825, 0.9665959818227958],
+                [0.16939845121239128, 0.02784324935433548, -0.9851542611145908],
+                mu, 'soft_finger', gamma),
+        Contact([-0.6801814232825147, -0.4741369170104961, 0.5590594023439321],
+                [0.272443779517146, 0.4245884175867018, -0.8634228759151761],
+                mu, 'soft_finger', gamma),
+        Contact([0.6256685585135735, -0.26705145604092806, -0.7329545516019171],
+                [-0.7824491318171125, 0.4797364371304673, 0.39702179664095544],
+                mu, 'soft_finger', gamma),
+    ]
+    grasp = Grasp(contacts, [0.08523684434619112, -0.11244972769378045, 0.040217608333137006],
+                  2.8143924063672707)
+    quality = evaluate_grasp(grasp, 6)
+    assert not quality.force_closure
+    assert quality.epsilon == 0.0
+    wrenches, _ = primitive_wrenches(grasp, 6)
+    unit = wrenches / np.linalg.norm(wrenches, axis=1).max()
+    assert ConvexHull(unit).equations[:, -1].max() > 0.1

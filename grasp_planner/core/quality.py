@@ -347,10 +347,15 @@ def _closure_margin(unit: FloatArray) -> float:
     b_eq[dim] = 1.0
     cost = np.zeros(count + 1)
     cost[0] = -1.0
-    result = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=(0.0, None), method='highs')
-    if result.status == 2:
-        return 0.0
-    if result.status != 0 or result.x is None:
+    # HiGHS's default (dual simplex) can end undecided ('model_status is Unknown') on nearly
+    # degenerate sets; its interior point method then settles the same LP.
+    for method in ('highs', 'highs-ipm'):
+        result = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=(0.0, None), method=method)
+        if result.status == 2:
+            return 0.0
+        if result.status == 0 and result.x is not None:
+            break
+    else:
         raise SolverError(f'HiGHS failed on the force closure LP: {result.message}')
     margin = float(result.x[0])
     return 0.0 if margin <= 0.0 else min(margin, 1.0)
