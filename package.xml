@@ -26,6 +26,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-trimesh</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <!-- The conic solver clarabel has no rosdep key: `pip install clarabel`
        (setup.py lists it in install_requires). -->
 

@@ -65,7 +65,13 @@ from grasp_planner.core.robust import (
     Uncertainty,
     wilson_interval,
 )
-from grasp_planner.core.search import rank_grasps, rank_grasps_exhaustive, RankedGrasp
+from grasp_planner.core.search import (
+    rank_grasps,
+    rank_grasps_exhaustive,
+    rank_grasps_sampled,
+    RankedGrasp,
+    unique_candidate_indices,
+)
 from grasp_planner.core.wrench import (
     cone_edge_forces,
     contact_primitive_wrenches,
@@ -107,6 +113,7 @@ __all__ = [
     'QualityTolerances',
     'rank_grasps',
     'rank_grasps_exhaustive',
+    'rank_grasps_sampled',
     'RankedGrasp',
     'ROBUST_METRICS',
     'robust_quality',
@@ -119,6 +126,7 @@ __all__ = [
     'SolverError',
     'SolveStatus',
     'Uncertainty',
+    'unique_candidate_indices',
     'wilson_interval',
     'wrench_basis',
 ]
