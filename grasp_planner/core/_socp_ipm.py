@@ -353,24 +353,29 @@ def _interior_point(g, h, c, p, quadratic, constant, nl, off, max_iterations, to
     """
     m, n = g.shape
     cones = nl + off.shape[0] - 1
-    kkt = np.empty((n, n))
-    normal = np.empty((n, n))
-    scaled = np.empty((n, m))
-    rx = np.empty(n)
-    dx = np.empty(n)
-    work_n = np.empty(n)
-    w = np.empty(m)
-    eta = np.empty(cones)
-    lam = np.empty(m)
-    rz = np.empty(m)
-    u = np.empty(m)
-    rc = np.empty(m)
-    t1 = np.empty(m)
-    work_m = np.empty(m)
-    ds = np.empty(m)
-    dz = np.empty(m)
-    ds_scaled = np.empty(m)
-    dz_scaled = np.empty(m)
+    # One allocation for all the work arrays (an allocation costs more than a view).
+    buffer = np.empty(2 * n * n + n * m + 3 * n + 11 * m + cones)
+    kkt = buffer[:n * n].reshape((n, n))
+    normal = buffer[n * n:2 * n * n].reshape((n, n))
+    at = 2 * n * n
+    scaled = buffer[at:at + n * m].reshape((n, m))
+    at += n * m
+    rx = buffer[at:at + n]
+    dx = buffer[at + n:at + 2 * n]
+    work_n = buffer[at + 2 * n:at + 3 * n]
+    at += 3 * n
+    w = buffer[at:at + m]
+    lam = buffer[at + m:at + 2 * m]
+    rz = buffer[at + 2 * m:at + 3 * m]
+    u = buffer[at + 3 * m:at + 4 * m]
+    rc = buffer[at + 4 * m:at + 5 * m]
+    t1 = buffer[at + 5 * m:at + 6 * m]
+    work_m = buffer[at + 6 * m:at + 7 * m]
+    ds = buffer[at + 7 * m:at + 8 * m]
+    dz = buffer[at + 8 * m:at + 9 * m]
+    ds_scaled = buffer[at + 9 * m:at + 10 * m]
+    dz_scaled = buffer[at + 10 * m:at + 11 * m]
+    eta = buffer[at + 11 * m:at + 11 * m + cones]
 
     h_norm = 0.0
     for r in range(m):

@@ -194,7 +194,7 @@ def _check_wrench(wrench: ArrayLike, size: int) -> FloatArray:
         raise InvalidInputError(f'wrench must be a numeric vector: {error}') from error
     if array.shape != (size,):
         raise InvalidInputError(f'wrench must have shape ({size},), got {array.shape}')
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise InvalidInputError(f'wrench must be finite, got {array.tolist()}')
     return array
 
