@@ -45,6 +45,7 @@ from grasp_planner.core import (
     GraspPlannerError,
     rank_grasps,
     RankedGrasp,
+    SearchCancelled,
 )
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.frames import grasp_frame
@@ -709,7 +710,8 @@ class GraspPlanner:
         return ''
 
     def _rank(self, params: GraspPlannerParameters, candidates: CandidateSet,
-              model: Optional[ObjectModel]) -> _Ranking:
+              model: Optional[ObjectModel],
+              should_stop: Optional[Callable[[], bool]] = None) -> _Ranking:
         ranking_key = _subset(params, RANKING_PARAMETERS) + (model,)
         force_key = _subset(params, FORCE_PARAMETERS)
         cached = self._ranking
@@ -738,7 +740,8 @@ class GraspPlanner:
                                        torque_scale=scale, cone_edges=params.cone_edges,
                                        metric=nominal_metric,
                                        max_grasps=params.robust_pool if robust
-                                       else params.max_grasps))
+                                       else params.max_grasps,
+                                       should_stop=should_stop))
         if robust and grasps:
             grasps = self._robust(params, grasps)
         frames = tuple(grasp_frame(g.grasp) for g in grasps)
@@ -791,8 +794,15 @@ class GraspPlanner:
                 f'combinations, more than max_combinations {params.max_combinations}', **extra)
         applied = -external_wrench_in_object_frame(params, pose, external, mass)
         try:
-            ranking = self._rank(params, candidates, model)
+            ranking = self._rank(params, candidates, model,
+                                 lambda: time.perf_counter() - start > params.planning_timeout)
             solutions = [optimizer.solve(applied) for optimizer in ranking.optimizers]
+        except SearchCancelled:
+            elapsed = time.perf_counter() - start
+            return self._not_planned(PlanStatus.TIMEOUT, 'planning_timeout', start, pose,
+                                     f'search stopped after {elapsed:.3g} s, at '
+                                     f'planning_timeout {params.planning_timeout:g} s',
+                                     **extra)
         except GraspPlannerError as error:
             _LOG.debug('planning failed', exc_info=True)
             return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,

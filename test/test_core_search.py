@@ -17,6 +17,7 @@ from grasp_planner.core import (
     InvalidInputError,
     rank_grasps,
     rank_grasps_exhaustive,
+    SearchCancelled,
 )
 from grasp_planner.core import search_fast
 from grasp_planner.core.search import (
@@ -355,3 +356,37 @@ def test_bounds_hold_against_the_exact_metrics(dim, model, fingers, seed):
         # The refined starts are unit directions: each bounds epsilon on its own.
         np.testing.assert_allclose(np.linalg.norm(starts[row], axis=1), 1.0)
     assert certified > 0
+
+
+def test_should_stop_cancels_the_search_between_chunks_and_evaluations():
+    candidates = _ring_for_stop(10)
+    calls = []
+
+    def stop_on_third_call():
+        calls.append(None)
+        return len(calls) >= 3
+
+    with pytest.raises(SearchCancelled):
+        rank_grasps(candidates, fingers=3, should_stop=stop_on_third_call)
+    assert len(calls) == 3
+    with pytest.raises(SearchCancelled):
+        rank_grasps_sampled(candidates, fingers=3, samples=50, seed=1,
+                            should_stop=lambda: True)
+
+
+def test_a_should_stop_that_never_fires_changes_nothing():
+    candidates = _ring_for_stop(9)
+    plain = rank_grasps(candidates, fingers=3)
+    watched = rank_grasps(candidates, fingers=3, should_stop=lambda: False)
+    assert [g.contact_indices for g in watched] == [g.contact_indices for g in plain]
+    assert [g.score for g in watched] == [g.score for g in plain]
+    assert plain
+
+
+def _ring_for_stop(count):
+    contacts = []
+    for angle in 2.0 * np.pi * np.arange(count) / count:
+        outward = np.array([np.cos(angle), np.sin(angle), 0.1 * np.sin(3 * angle)])
+        outward /= np.linalg.norm(outward)
+        contacts.append(Contact(0.05 * outward, -outward, 0.6))
+    return contacts

@@ -418,3 +418,13 @@ def test_stop_cancels_waiting_requests_and_refuses_new_ones():
     assert waiting.cancelled()
     assert worker.request(PlanKind.PLAN).cancelled()
     assert job.kinds == [PlanKind.PLAN]
+
+
+def test_the_timeout_stops_the_search_itself():
+    # C(24, 3) = 2024 combinations cannot all be bounded and evaluated within 1 ms: the search
+    # is cancelled from inside (its should_stop hook), not only discarded after it finished.
+    planner = planner_with(ring(24), planning_timeout=0.001)
+    result = planner.plan(NOW)
+    assert result.status is PlanStatus.TIMEOUT and result.reason == 'planning_timeout'
+    assert result.message.startswith('search stopped after')
+    assert result.grasps == ()

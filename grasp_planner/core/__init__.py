@@ -26,7 +26,12 @@ from grasp_planner.core.contact import (
     line_contact,
     patch_contact,
 )
-from grasp_planner.core.errors import GraspPlannerError, InvalidInputError, SolverError
+from grasp_planner.core.errors import (
+    GraspPlannerError,
+    InvalidInputError,
+    SearchCancelled,
+    SolverError,
+)
 from grasp_planner.core.forces import (
     ForceObjective,
     ForceOptimizer,
@@ -123,6 +128,7 @@ __all__ = [
     'sample_antipodal_pairs',
     'sample_surface_contacts',
     'sample_surface_points',
+    'SearchCancelled',
     'SolverError',
     'SolveStatus',
     'Uncertainty',

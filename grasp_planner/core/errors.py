@@ -11,3 +11,7 @@ class InvalidInputError(GraspPlannerError, ValueError):
 
 class SolverError(GraspPlannerError, RuntimeError):
     """A numerical backend (qhull, an LP or conic solver) failed unexpectedly."""
+
+
+class SearchCancelled(GraspPlannerError):
+    """A grasp search stopped early because its ``should_stop`` callback asked it to."""

@@ -20,11 +20,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 import itertools
 import math
-from typing import Optional, Sequence
+from typing import Callable, Iterable, Iterator, Optional, Sequence
 
-from grasp_planner.core._typing import ArrayLike, FloatArray
+from grasp_planner.core._typing import ArrayLike, FloatArray, IntArray
 from grasp_planner.core.contact import Contact, Grasp
-from grasp_planner.core.errors import InvalidInputError
+from grasp_planner.core.errors import InvalidInputError, SearchCancelled
 from grasp_planner.core.quality import evaluate_grasp, GraspQuality, validate_cone_edges
 from grasp_planner.core.search_fast import (
     combination_chunks,
@@ -73,7 +73,8 @@ def rank_grasps(candidates: Sequence[Contact], fingers: int = 3,
                 center_of_mass: Optional[ArrayLike] = None, torque_scale: float = 1.0,
                 cone_edges: int = 8, metric: str = 'epsilon', max_grasps: int = 10, *,
                 duplicate_tolerance: Optional[float] = DUPLICATE_TOLERANCE,
-                max_combinations: Optional[int] = None) -> list[RankedGrasp]:
+                max_combinations: Optional[int] = None,
+                should_stop: Optional[Callable[[], bool]] = None) -> list[RankedGrasp]:
     """
     Return the best force-closure grasps of ``fingers`` distinct candidates (pruned search).
 
@@ -114,6 +115,10 @@ def rank_grasps(candidates: Sequence[Contact], fingers: int = 3,
         uses every candidate, as the oracle does by default.
     max_combinations : int or None
         Refuse (InvalidInputError) to enumerate more combinations than this; None: no limit.
+    should_stop : callable or None
+        Called before each chunk of combinations and each exact evaluation (so at least
+        every few milliseconds); when it returns True the search raises SearchCancelled.
+        The node passes its planning_timeout deadline here.
 
     Returns
     -------
@@ -125,17 +130,21 @@ def rank_grasps(candidates: Sequence[Contact], fingers: int = 3,
     ------
     InvalidInputError
         Naming the offending argument.
+    SearchCancelled
+        When ``should_stop`` asked the search to stop.
 
     """
     return _search(candidates, fingers, center_of_mass, torque_scale, cone_edges, metric,
-                   max_grasps, duplicate_tolerance, max_combinations, None).ranked_grasps
+                   max_grasps, duplicate_tolerance, max_combinations, None,
+                   should_stop).ranked_grasps
 
 
 def rank_grasps_sampled(candidates: Sequence[Contact], fingers: int = 3,
                         center_of_mass: Optional[ArrayLike] = None, torque_scale: float = 1.0,
                         cone_edges: int = 8, metric: str = 'epsilon', max_grasps: int = 10, *,
                         samples: int = 1000, seed: int = 0,
-                        duplicate_tolerance: Optional[float] = DUPLICATE_TOLERANCE
+                        duplicate_tolerance: Optional[float] = DUPLICATE_TOLERANCE,
+                        should_stop: Optional[Callable[[], bool]] = None
                         ) -> list[RankedGrasp]:
     """
     Rank a seeded random subset of the combinations: APPROXIMATE, for very large candidate sets.
@@ -157,6 +166,8 @@ def rank_grasps_sampled(candidates: Sequence[Contact], fingers: int = 3,
         Seed of the sampling, >= 0.
     duplicate_tolerance : float or None
         As for :func:`rank_grasps`.
+    should_stop : callable or None
+        As for :func:`rank_grasps`.
 
     Returns
     -------
@@ -167,13 +178,16 @@ def rank_grasps_sampled(candidates: Sequence[Contact], fingers: int = 3,
     ------
     InvalidInputError
         Naming the offending argument.
+    SearchCancelled
+        When ``should_stop`` asked the search to stop.
 
     """
     samples = _check_count(samples, 'samples')
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidInputError(f'seed must be an integer >= 0, got {seed!r}')
     return _search(candidates, fingers, center_of_mass, torque_scale, cone_edges, metric,
-                   max_grasps, duplicate_tolerance, None, (samples, int(seed))).ranked_grasps
+                   max_grasps, duplicate_tolerance, None, (samples, int(seed)),
+                   should_stop).ranked_grasps
 
 
 @dataclass(frozen=True)
@@ -263,7 +277,8 @@ def _same_contact(first: Contact, second: Contact) -> bool:
 def _search(candidates: Sequence[Contact], fingers: int, center_of_mass: Optional[ArrayLike],
             torque_scale: float, cone_edges: int, metric: str, max_grasps: int,
             duplicate_tolerance: Optional[float], max_combinations: Optional[int],
-            sampling: Optional[tuple[int, int]]) -> SearchResult:
+            sampling: Optional[tuple[int, int]],
+            should_stop: Optional[Callable[[], bool]] = None) -> SearchResult:
     """Validate as the oracle does, then run the pruned search on all or sampled combinations."""
     contacts = _check_candidates(candidates)
     fingers = _check_count(fingers, 'fingers')
@@ -291,6 +306,7 @@ def _search(candidates: Sequence[Contact], fingers: int, center_of_mass: Optiona
     context = wrench_blocks(chosen, block_center, cone_edges, scale)
 
     def evaluate(local: tuple[int, ...]) -> tuple[bool, float, RankedGrasp]:
+        _check_stop(should_stop)
         indices = tuple(int(lookup[i]) for i in local)
         grasp = Grasp(tuple(contacts[i] for i in indices), center, scale)
         quality = evaluate_grasp(grasp, cone_edges)
@@ -302,8 +318,22 @@ def _search(candidates: Sequence[Contact], fingers: int, center_of_mass: Optiona
     else:
         samples, seed = sampling
         chunks = iter([sample_combinations(len(kept), fingers, samples, seed)])
+    if should_stop is not None:
+        chunks = _stoppable(chunks, should_stop)
     outcome = pruned_search(context, chunks, metric, max_grasps, evaluate)
     return SearchResult([item[2] for item in outcome.ranked], outcome)
+
+
+def _check_stop(should_stop: Optional[Callable[[], bool]]) -> None:
+    if should_stop is not None and should_stop():
+        raise SearchCancelled('the grasp search was cancelled (should_stop returned True)')
+
+
+def _stoppable(chunks: Iterable[IntArray],
+               should_stop: Callable[[], bool]) -> Iterator[IntArray]:
+    for chunk in chunks:
+        _check_stop(should_stop)
+        yield chunk
 
 
 def rank_grasps_exhaustive(candidates: Sequence[Contact], fingers: int = 3,
