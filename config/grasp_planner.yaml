@@ -47,6 +47,9 @@ grasp_planner:
     max_candidates: 64
     # Largest number of ranked grasps published. ([1, 1000])
     max_grasps: 10
+    # Normals in ~/contact_candidates_cloud point into the object (the package convention);
+    # false for outward normals, as PCL orients them toward the sensor.
+    cloud_normals_inward: true
     # Largest stamp difference [s] between world-frame candidates and the object pose used to
     # bring them to the object frame. ([0, 10])
     sync_slop: 0.1

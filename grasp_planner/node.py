@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from concurrent.futures import CancelledError
 from contextlib import contextmanager
+from functools import partial
 import json
 import threading
 import traceback
@@ -343,8 +344,9 @@ class GraspPlannerNode(Node):
         self._receive_candidates(msg, msg_adapters.pose_array_to_contacts, 'contact_candidates')
 
     def _on_candidate_cloud(self, msg: PointCloud2) -> None:
-        self._receive_candidates(msg, msg_adapters.cloud_to_contacts,
-                                 'contact_candidates_cloud')
+        convert = partial(msg_adapters.cloud_to_contacts,
+                          normals_inward=self._params.cloud_normals_inward)
+        self._receive_candidates(msg, convert, 'contact_candidates_cloud')
 
     def _on_external_wrench(self, msg: WrenchStamped) -> None:
         with self._rejecting('external_wrench'):

@@ -209,6 +209,9 @@ class GraspPlannerParameters:
         'rejected (counted as too_many_points).', bounds=(1, 1024))
     max_grasps: int = parameter(
         10, 'Largest number of ranked grasps published.', bounds=(1, 1000))
+    cloud_normals_inward: bool = parameter(
+        True, 'Normals in ~/contact_candidates_cloud point into the object (the package '
+        'convention); false for outward normals, as PCL orients them toward the sensor.')
     sync_slop: float = parameter(
         0.1, 'Largest stamp difference [s] between world-frame candidates and the object '
         'pose used to bring them to the object frame.', bounds=(0.0, 10.0),

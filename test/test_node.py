@@ -438,3 +438,23 @@ def test_status_service_counts_inputs_and_outputs(harness):
     outputs = {'ranked_grasps', 'grasp_contacts', 'grasp_scores', 'contact_wrenches',
                'markers', 'diagnostics'}
     assert set(after['published']) >= outputs
+
+
+def test_outward_cloud_normals_are_flipped_when_the_parameter_says_so(harness):
+    h = harness({'cloud_normals_inward': False})
+    cloud_pub = h.peer.create_publisher(PointCloud2, '/grasp_planner/contact_candidates_cloud',
+                                        INPUT_QOS)
+    assert wait_until(lambda: cloud_pub.get_subscription_count() > 0)
+    h.publish_pose()
+    contacts = tripod_contacts()
+    h.publish_candidates(contacts, frame='object')
+    from_poses = h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.settle()
+    seen = h.count('contact_wrenches')
+    cloud = msg_adapters.contacts_to_cloud(contacts, Header(frame_id='object', stamp=h.stamp()),
+                                           normals_inward=False)
+    outward = msg_adapters.cloud_to_arrays(cloud, normals_inward=True).normals
+    assert np.all(np.sum(outward * np.array([c.position for c in contacts]), axis=1) > 0.0)
+    cloud_pub.publish(cloud)
+    from_cloud = h.wait_for('contact_wrenches', after=seen)
+    np.testing.assert_allclose(wrenches_of(from_cloud), wrenches_of(from_poses), atol=1e-5)

@@ -26,7 +26,8 @@ CONFIG = ROOT / 'config'
 DESIGN_PARAMETERS = (
     'world_frame', 'object_frame', 'fingers', 'contact_model', 'friction_coefficient',
     'torsional_friction', 'cone_edges', 'torque_scale', 'quality_metric', 'force_objective',
-    'max_normal_force', 'object_mass', 'max_candidates', 'max_grasps', 'sync_slop',
+    'max_normal_force', 'object_mass', 'max_candidates', 'max_grasps', 'cloud_normals_inward',
+    'sync_slop',
     'max_input_age', 'planning_timeout', 'object_mesh')
 #: The object model and bounded-work parameters (issues 4 and 7), after those.
 MODEL_PARAMETERS = ('object_density', 'mesh_candidates', 'mesh_seed', 'max_combinations')
