@@ -33,6 +33,7 @@ from typing import Any
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from grasp_planner.core import Contact, ForceOptimizer, Grasp, rank_grasps
 from grasp_planner.node import GraspPlannerNode, INPUT_QOS
+from grasp_planner.parameters import GraspPlannerParameters
 from grasp_planner.planner import automatic_torque_scale, contacts_with_parameters, PlanKind
 import msg_adapters
 from msg_adapters import Transform
@@ -368,6 +369,14 @@ def run(quick: bool = False) -> str:
     contacts = sphere_candidates(CANDIDATES)
     overrides = {'fingers': FINGERS, 'object_mass': MASS, 'max_input_age': 60.0,
                  'planning_timeout': 30.0}
+    # The core search alone, before any node thread exists (the node's default parameters).
+    alone_contacts = contacts_with_parameters(contacts, GraspPlannerParameters(fingers=FINGERS))
+    alone = []
+    for _ in range(2 if quick else 3):
+        begin = time.perf_counter()
+        rank_grasps(alone_contacts, fingers=FINGERS, center_of_mass=np.zeros(3),
+                    torque_scale=automatic_torque_scale(alone_contacts, np.zeros(3)))
+        alone.append(time.perf_counter() - begin)
     runs: dict[str, Any] = {}
     solver = 'none'
     # A fresh node for each measurement, so that none inherits another's backlog.
@@ -445,17 +454,23 @@ def run(quick: bool = False) -> str:
         f'### `~/contact_candidates` at {CANDIDATE_RATE:.0f} Hz (N = {CANDIDATES}, fingers = '
         f'{FINGERS})',
         '',
+        f'{candidate_sets} candidate sets, each on its 10 Hz tick or once the previous one is '
+        'planned and the core search timed, whichever is later. '
         "Node job: the planning worker's job per candidate set (ranking, force optimization "
         'of the ranked grasps, messages, publishing). End to end: publish to the arrival of '
         "`~/ranked_grasps`. Core: `rank_grasps` on the same candidates with the node's "
         'arguments, called directly between the plans. Overhead: node / core - 1.',
         '',
-        '| candidate sets | outputs | grasps | core rank_grasps [ms] | node job [ms] | '
-        'overhead | end to end [ms] | overhead end to end |',
-        '|---|---|---|---|---|---|---|---|',
+        '| candidate sets | outputs | grasps | core alone [ms] | core between plans [ms] | '
+        'node job [ms] | overhead | end to end [ms] | overhead end to end |',
+        '|---|---|---|---|---|---|---|---|---|',
         f'| {search["plans"]} | {search["outputs"]} | {search["grasps"]} | '
-        f'{search["direct"] * ms:.1f} | {search["job"] * ms:.1f} | {100 * overhead:.1f} % | '
+        f'{statistics.median(alone) * ms:.1f} | {search["direct"] * ms:.1f} | '
+        f'{search["job"] * ms:.1f} | {100 * overhead:.1f} % | '
         f'{search["end_to_end"] * ms:.1f} | {100 * end_overhead:.1f} % |',
+        '',
+        'Core alone: the same search before the first node starts, no other thread running. '
+        'Overheads are against the core search between the plans (the same process state).',
         '',
         f'Target 3 (p99 under {TARGET_P99 * ms:.0f} ms, every wrench answered at the input '
         f'rate, node overhead under {100 * TARGET_OVERHEAD:.0f} %): **{verdict}** for the node '
