@@ -3,17 +3,12 @@
 import math
 
 from grasp_factories import planar_pair, random_grasp, random_rotation
-from hypothesis import event, given, settings, strategies as st
+from grasp_planner.core import ContactModel, evaluate_grasp, gws_epsilon, primitive_wrenches
+from grasp_planner.core.quality import DEFAULT_TOLERANCES
+from hypothesis import event, given, settings
+from hypothesis import strategies as st
 import numpy as np
 from scipy.spatial import ConvexHull
-
-from grasp_planner.core import (
-    ContactModel,
-    evaluate_grasp,
-    gws_epsilon,
-    primitive_wrenches,
-)
-from grasp_planner.core.quality import DEFAULT_TOLERANCES
 
 PROPERTY_SETTINGS = settings(max_examples=40, deadline=None)
 
