@@ -800,7 +800,7 @@ class GraspPlanner:
         except SearchCancelled:
             elapsed = time.perf_counter() - start
             return self._not_planned(PlanStatus.TIMEOUT, 'planning_timeout', start, pose,
-                                     f'search stopped after {elapsed:.3g} s, at '
+                                     f'search stopped after {elapsed:.3g} s, more than '
                                      f'planning_timeout {params.planning_timeout:g} s',
                                      **extra)
         except GraspPlannerError as error:
