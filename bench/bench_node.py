@@ -24,6 +24,7 @@ Run it through ``make bench`` (bench/run.py) or alone: ``python -m bench.bench_n
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 import threading
@@ -31,6 +32,7 @@ import time
 from typing import Any
 
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
+from grasp_planner import planner as planner_module
 from grasp_planner.core import Contact, ForceOptimizer, Grasp, rank_grasps
 from grasp_planner.node import GraspPlannerNode, INPUT_QOS
 from grasp_planner.parameters import GraspPlannerParameters
@@ -380,7 +382,13 @@ def run(quick: bool = False) -> str:
     runs: dict[str, Any] = {}
     solver = 'none'
     # A fresh node for each measurement, so that none inherits another's backlog.
-    for name in ('candidates', 'as committed', 'wrenches only', 'wrenches only, inline'):
+    names = ('candidates', 'as committed', 'interior point', 'wrenches only',
+             'wrenches only, inline')
+    committed = planner_module.ForceOptimizer
+    for name in names:
+        if name not in ('candidates', 'as committed'):
+            # The proposed planner change: ForceOptimizer(..., solver='interior_point').
+            planner_module.ForceOptimizer = functools.partial(committed, solver='interior_point')
         h = NodeHarness(overrides)
         try:
             h.publish_pose()
@@ -395,13 +403,15 @@ def run(quick: bool = False) -> str:
             if name == 'candidates':
                 runs[name] = stream_candidates(h, contacts, candidate_sets)
                 continue
-            if name != 'as committed':
+            if name.startswith('wrenches only'):
                 h.publish_wrenches_only_on_reoptimization()
             if name.endswith('inline'):
                 h.reoptimize_in_the_callback()
             runs[name] = stream_wrenches(h, wrench_seconds)
+            runs[name]['solver'] = solver
         finally:
             h.close()
+            planner_module.ForceOptimizer = committed
     search = runs['candidates']
     as_is = runs['as committed']
     proposed = runs['wrenches only, inline']
@@ -412,7 +422,8 @@ def run(quick: bool = False) -> str:
         return bool(wrench['p99'] < TARGET_P99 and wrench['outputs'] >= 0.99 * wrench['sent'])
 
     def row(name: str, wrench: dict[str, Any]) -> str:
-        return (f'| {name} | {wrench["sent"]} | {wrench["input_rate"]:.1f} | '
+        return (f'| {name} | {wrench["solver"]} | {wrench["sent"]} | '
+                f'{wrench["input_rate"]:.1f} | '
                 f'{wrench["outputs"]} | {wrench["output_rate"]:.1f} | '
                 f'{wrench["p50"] * ms:.2f} | {wrench["p99"] * ms:.2f} | '
                 f'{wrench["max"] * ms:.2f} | {wrench["first_p50"] * ms:.2f} / '
@@ -428,8 +439,8 @@ def run(quick: bool = False) -> str:
         'A `GraspPlannerNode` in its own Context on a MultiThreadedExecutor (3 threads), a peer '
         'node publishing its inputs and receiving its outputs on another executor thread, in '
         f'one process. {CANDIDATES} candidates on a 5 cm sphere, fingers = {FINGERS}, object '
-        f"mass {MASS} kg; the best grasp's contact wrenches come from `ForceOptimizer` "
-        f"(answered by '{solver}').",
+        f"mass {MASS} kg; the best grasp's contact wrenches come from `ForceOptimizer` (last "
+        f"answered by '{solver}').",
         '',
         f'### `~/external_wrench` at {WRENCH_RATE:.0f} Hz for {wrench_seconds:g} s',
         '',
@@ -437,19 +448,22 @@ def run(quick: bool = False) -> str:
         'carries its sequence number). Worker: requests made by the wrench callback, jobs '
         'run, requests superseded by a newer one while waiting (the one-slot mailbox).',
         '',
-        'The second and third rows apply, in the benchmark process only, the node changes '
-        'proposed for target 3: a re-optimization publishes `~/contact_wrenches` alone, '
-        'without rebuilding and publishing the `~/markers` MarkerArray of all ranked grasps; '
-        'and (third row) the wrench callback re-optimizes inline while the worker is idle '
-        'instead of handing the job to the worker thread. A fresh node for each row.',
+        'The rows after the first apply, in the benchmark process only, the changes proposed '
+        "for target 3, one after the other: (1) the planner's optimizers use the interior "
+        "point method (`ForceOptimizer(..., solver='interior_point')`; committed, they use "
+        'Clarabel); (2) a re-optimization publishes `~/contact_wrenches` alone, without '
+        'rebuilding and publishing the `~/markers` MarkerArray of all ranked grasps; (3) the '
+        'wrench callback re-optimizes inline while the worker is idle instead of handing the '
+        'job to the worker thread. A fresh node for each row.',
         '',
-        '| node | sent | input rate [Hz] | matched outputs | output rate [Hz] | p50 [ms] | '
-        'p99 [ms] | max [ms] | p50 first / last second [ms] | worker requests / jobs / '
-        'superseded |',
-        '|---|---|---|---|---|---|---|---|---|---|',
+        '| node | forces by | sent | input rate [Hz] | matched outputs | output rate [Hz] | '
+        'p50 [ms] | p99 [ms] | max [ms] | p50 first / last second [ms] | worker requests / '
+        'jobs / superseded |',
+        '|---|---|---|---|---|---|---|---|---|---|---|',
         row('as committed', as_is),
-        row('wrenches only on re-optimization', runs['wrenches only']),
-        row('wrenches only, re-optimized in the callback', proposed),
+        row('1: interior point', runs['interior point']),
+        row('1 + 2: and wrenches only on re-optimization', runs['wrenches only']),
+        row('1 + 2 + 3: and re-optimized in the callback', proposed),
         '',
         f'### `~/contact_candidates` at {CANDIDATE_RATE:.0f} Hz (N = {CANDIDATES}, fingers = '
         f'{FINGERS})',
@@ -474,7 +488,8 @@ def run(quick: bool = False) -> str:
         '',
         f'Target 3 (p99 under {TARGET_P99 * ms:.0f} ms, every wrench answered at the input '
         f'rate, node overhead under {100 * TARGET_OVERHEAD:.0f} %): **{verdict}** for the node '
-        f'as committed; the wrench stream with both proposed changes: **{proposed_verdict}**.',
+        f'as committed; the wrench stream with the three proposed changes: '
+        f'**{proposed_verdict}**.',
         '',
     ])
 

@@ -49,7 +49,7 @@ needs_numba = pytest.mark.skipif(not HAS_NUMBA, reason='the interior point kerne
 
 @pytest.fixture(scope='module', autouse=True)
 def compiled_kernel():
-    """Load the interior point kernel first, so that 'auto' optimizers use it throughout."""
+    """Load the interior point kernel first (a cold numba cache compiles it here, once)."""
     if HAS_NUMBA:
         forces._KERNEL.wait()
 
@@ -702,10 +702,12 @@ def test_determined_forces_need_no_iterations():
 @needs_numba
 def test_auto_uses_the_interior_point_kernel_once_compiled():
     grasp = tripod(0.5)
-    solution = ForceOptimizer(grasp).solve(weight(1.0))
+    solution = ForceOptimizer(grasp, solver='auto').solve(weight(1.0))
     assert solution.solver == 'interior_point' and solution.iterations > 0
-    assert ForceOptimizer(grasp).solver is ForceSolver.AUTO
-    assert ForceOptimizer(grasp, solver='clarabel').solve(weight(1.0)).solver == 'clarabel'
+    assert ForceOptimizer(grasp, solver=ForceSolver.AUTO).solver is ForceSolver.AUTO
+    # The default stays Clarabel for now.
+    assert ForceOptimizer(grasp).solver is ForceSolver.CLARABEL
+    assert ForceOptimizer(grasp).solve(weight(1.0)).solver == 'clarabel'
     assert optimize_forces(grasp, weight(1.0)).solver == 'clarabel'
     assert optimize_forces_linearized(grasp, weight(1.0)).solver == 'osqp'
 
@@ -713,7 +715,7 @@ def test_auto_uses_the_interior_point_kernel_once_compiled():
 def test_auto_solves_with_clarabel_while_the_kernel_is_unavailable(monkeypatch):
     monkeypatch.setattr(forces._KERNEL, 'get', lambda: None)
     grasp = tripod(0.5)
-    optimizer = ForceOptimizer(grasp)
+    optimizer = ForceOptimizer(grasp, solver='auto')
     solution = optimizer.solve(weight(1.0))
     assert_valid_solution(grasp, solution, weight(1.0))
     assert solution.solver == 'clarabel' and optimizer.fallback_count == 0

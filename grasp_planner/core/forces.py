@@ -736,7 +736,8 @@ class ForceOptimizer:
     """
     Problem 5.5 for one grasp, set up once and re-solved for many wrenches.
 
-    The constructor eliminates the wrench equation once: the contact variables are
+    With ``solver='interior_point'`` (or 'auto') the constructor eliminates the wrench
+    equation once: the contact variables are
     ``x = x_p(w) + N y`` with N an orthonormal basis of the null space of the equality rows
     (SVD) and ``x_p`` the pseudo-inverse solution, linear in w. That leaves a cone program in y
     of half the size, with data linear in w and the same exact cones as
@@ -752,13 +753,18 @@ class ForceOptimizer:
     starts cold (interior point methods gain little from warm starts), so an answer never
     depends on earlier calls. ``ForceSolution.solver`` says who answered.
 
-    ``solver`` chooses: 'auto' (the default) uses the interior point method once its kernel is
-    compiled, and Clarabel until then (the first optimizer of a process starts loading the
-    kernel on a background thread: under a second from numba's cache, tens of seconds on a
-    cold cache); 'interior_point' waits for the kernel in the constructor; 'clarabel' builds
-    the Clarabel solver once and overwrites the wrench rows of its right-hand side in place
+    ``solver`` chooses: 'interior_point' as above (the constructor waits for the compiled
+    kernel: under a second from numba's cache, tens of seconds on a cold cache, once per
+    installation); 'auto' the same once the kernel is loaded, and Clarabel until then (the
+    first such optimizer of a process starts loading it on a background thread, so which
+    solver answers depends on timing); 'clarabel' (for now the default: the node's recorded
+    replay outputs and its memory budget were made with Clarabel) builds the Clarabel solver
+    once and overwrites the wrench rows of its right-hand side in place
     (``DefaultSolver.update(b=...)``) on every solve, bit for bit the answer of
-    :func:`optimize_forces`.
+    :func:`optimize_forces`. The interior point method's optimum equals Clarabel's to 1e-6 and
+    better, but where the optimal forces are not unique (the contacts other than the most
+    loaded one for 'min_max_force', and to about sqrt(1e-8 J) for 'min_sum_squares') the two
+    solvers return different optimal points.
 
     Parameters
     ----------
@@ -771,7 +777,7 @@ class ForceOptimizer:
         Per-contact bound on f_z, > 0; None for unbounded (the node maps its parameter value 0
         to None).
     solver : str or ForceSolver
-        'auto' (default), 'interior_point' or 'clarabel'.
+        'clarabel' (default), 'interior_point' or 'auto'.
 
     Raises
     ------
@@ -791,7 +797,7 @@ class ForceOptimizer:
 
     def __init__(self, grasp: Grasp, objective: Union[ForceObjective, str] = 'min_max_force',
                  max_normal_force: Optional[float] = None, *,
-                 solver: Union[ForceSolver, str] = 'auto') -> None:
+                 solver: Union[ForceSolver, str] = 'clarabel') -> None:
         self._grasp = _check_grasp(grasp)
         self._objective = _check_objective(objective)
         self._max_normal_force = _check_max_normal_force(max_normal_force)
