@@ -826,9 +826,11 @@ def random_grasps(draw):
         outward = rng.normal(size=3)
         outward /= np.linalg.norm(outward)
         model = draw(st.sampled_from(list(ContactModel)))
+        # Torsional friction 0 or at least 0.1 mm: Clarabel itself fails on some grasps with
+        # a coefficient like 1e-10 m (a residual of 1e-2, or a numerical error).
         contacts.append(Contact(0.05 * outward, -outward + 0.3 * rng.normal(size=3),
                                 draw(st.floats(0.0, 1.5)), model,
-                                draw(st.floats(0.0, 0.02))))
+                                draw(st.one_of(st.just(0.0), st.floats(1e-4, 0.02)))))
     return Grasp(contacts, center_of_mass=rng.normal(size=3) * 0.01)
 
 

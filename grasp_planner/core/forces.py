@@ -479,10 +479,10 @@ def _clarabel_status_map() -> dict[Any, SolveStatus]:
 
 
 #: Stopping tolerance of ForceOptimizer's interior point method: primal and dual residuals
-#: (relative) and duality gap (absolute or relative), tighter than Clarabel's.
-INTERIOR_POINT_TOLERANCE = 1e-9
+#: (relative to their largest term) and duality gap (absolute or relative), as Clarabel's.
+INTERIOR_POINT_TOLERANCE = CLARABEL_TOLERANCE
 #: When the method cannot go on (a singular Newton system, the iteration limit), its last
-#: iterate still counts as optimal at this tolerance, Clarabel's own.
+#: iterate still counts as optimal at this tolerance.
 INTERIOR_POINT_REDUCED_TOLERANCE = CLARABEL_TOLERANCE
 #: A dual iterate z with ||G'z|| at most this times -h'z certifies infeasibility.
 INFEASIBILITY_CERTIFICATE_TOLERANCE = 1e-10
@@ -745,7 +745,7 @@ class ForceOptimizer:
     row f_z >= 0 that a friction cone with mu >= :data:`IMPLIED_NORMAL_FRICTION` implies is
     left out). :meth:`solve` runs a compiled primal-dual interior point method on it
     (:mod:`grasp_planner.core._socp_ipm`, the algorithm of CVXOPT's ``coneqp``) to
-    :data:`INTERIOR_POINT_TOLERANCE`, tighter than Clarabel's, so its optimum equals that of
+    :data:`INTERIOR_POINT_TOLERANCE`, Clarabel's tolerance, so its optimum equals that of
     :func:`optimize_forces` to Clarabel's accuracy, and ``G f = w`` holds to rounding. It
     answers 'optimal', or 'infeasible' on a Farkas certificate (or for a wrench outside the
     range of the grasp map). When it cannot decide (iteration limit, a singular Newton system),
