@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import statistics
 import threading
 import time
@@ -57,6 +58,8 @@ SEQUENCE_FORCE = 1e-3
 #: Target 3: p99 latency of the wrench stream and the node's overhead over the core search.
 TARGET_P99 = 0.010
 TARGET_OVERHEAD = 0.20
+#: The benchmark's DDS domain (make test uses 1 to 100).
+DOMAIN_ID = 101 + os.getpid() % 100
 #: Deep enough to keep every output the node publishes (its publishers keep the last one).
 COLLECT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -111,7 +114,9 @@ class NodeHarness:
 
     def __init__(self, overrides: dict[str, Any]) -> None:
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        # A DDS domain of its own: other ROS processes on the machine (tests, demos) publish
+        # on the same topic names.
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.node = GraspPlannerNode(
             context=self.context,
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
