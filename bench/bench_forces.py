@@ -252,10 +252,12 @@ def run(quick: bool = False) -> str:
     parts = [
         '## Repeated force optimization: `ForceOptimizer.solve`',
         '',
-        'Objective min max_i ||f_i||, exact second-order friction cones. `ForceOptimizer` '
-        'eliminates G f = w once per grasp (a null-space basis) and solves the reduced cone '
-        'program with a compiled primal-dual interior point method (numba), falling back to '
-        'Clarabel when it cannot decide. Baselines in the same process: the same optimizer on '
+        'Objective min max_i ||f_i||, exact second-order friction cones. '
+        "`ForceOptimizer(grasp, solver='interior_point')` eliminates G f = w once per grasp (a "
+        'null-space basis) and solves the reduced cone program with a compiled primal-dual '
+        'interior point method (numba), falling back to Clarabel when it cannot decide (the '
+        "default is still `solver='clarabel'`). Baselines in the same process: the same "
+        'optimizer on '
         "Clarabel with in-place updates of the wrench rows (`solver='clarabel'`), Clarabel "
         'with equilibration and iterative refinement off, and cvxpy with the wrench as a '
         '`cp.Parameter` (Clarabel backend). Grasps: hard fingers, mu = 0.5, on a 5 cm sphere; '
