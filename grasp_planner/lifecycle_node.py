@@ -21,10 +21,8 @@ from __future__ import annotations
 from typing import Any, Optional
 
 from grasp_planner.bandit import BanditStateError
-from grasp_planner.node import GraspPlannerNode, LATCHED_QOS, spin
+from grasp_planner.node import GraspPlannerNode, LATCHED_QOS, run_node
 from grasp_planner.parameters import InvalidParameterError
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 
 
@@ -97,16 +95,7 @@ class GraspPlannerLifecycleNode(LifecycleNodeMixin, GraspPlannerNode):
 
 def main(args: Optional[list[str]] = None) -> None:
     """Run the managed grasp_planner node (unconfigured until a lifecycle manager acts)."""
-    rclpy.init(args=args)
-    try:
-        node = GraspPlannerLifecycleNode()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return
-    except BaseException:
-        rclpy.try_shutdown()
-        raise
-    spin(node)
+    run_node(GraspPlannerLifecycleNode, args)
 
 
 if __name__ == '__main__':

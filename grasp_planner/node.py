@@ -772,11 +772,11 @@ def spin(node: Node) -> None:
         rclpy.try_shutdown()
 
 
-def main(args: Optional[list[str]] = None) -> None:
-    """Run the grasp_planner node on a multi-threaded executor until shut down."""
+def run_node(make_node: Callable[[], Node], args: Optional[list[str]] = None) -> None:
+    """Initialize rclpy with args, build the node, spin it until shut down, clean up."""
     rclpy.init(args=args)
     try:
-        node = GraspPlannerNode()
+        node = make_node()
     except (KeyboardInterrupt, ExternalShutdownException):
         rclpy.try_shutdown()
         return
@@ -784,6 +784,11 @@ def main(args: Optional[list[str]] = None) -> None:
         rclpy.try_shutdown()
         raise
     spin(node)
+
+
+def main(args: Optional[list[str]] = None) -> None:
+    """Run the grasp_planner node on a multi-threaded executor until shut down."""
+    run_node(GraspPlannerNode, args)
 
 
 if __name__ == '__main__':
