@@ -567,3 +567,13 @@ def test_demo_object_has_antipodal_grasps_for_a_parallel_jaw_gripper():
     for first, second in pairs:
         width = np.linalg.norm(second.position - first.position)
         assert 0.0 < width <= 0.08
+
+
+def test_huge_coordinates_are_refused_not_turned_into_nan():
+    # Found by fuzzing the ~/object_mesh parser: a degenerate open mesh whose coordinates
+    # overflow the area weights gave a NaN centre of mass.
+    vertices = np.zeros((9, 3))
+    vertices[4, 2] = 5.290961670645745e16
+    vertices[6, 1] = 2.5340965904797827e137
+    with pytest.raises(InvalidInputError, match='meters'):
+        object_model_from_arrays(vertices, [[0, 4, 6]], mass=0.3)

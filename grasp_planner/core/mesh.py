@@ -40,6 +40,9 @@ SUPPORTED_EXTENSIONS = ('.stl', '.obj', '.ply')
 
 #: Default bound on the number of triangles of an object model.
 DEFAULT_MAX_FACES = 200_000
+#: Largest accepted vertex coordinate [m]: meshes are in meters, and beyond this the mass
+#: properties (areas ~ x^2, volumes ~ x^3) lose meaning or overflow.
+MAX_COORDINATE = 1.0e4
 
 #: Density [kg/m^3] the demo bottle is modelled with: a full bottle of water.
 DEMO_OBJECT_DENSITY = 1000.0
@@ -337,6 +340,11 @@ def _build_model(vertices: Any, faces: Any, density: Optional[float], mass: Opti
     mesh.remove_unreferenced_vertices()
     points = np.array(mesh.vertices, dtype=np.float64)
     indices = np.array(mesh.faces, dtype=np.intp)
+    extent = float(np.abs(points).max()) if points.size else 0.0
+    if extent > MAX_COORDINATE:
+        raise InvalidInputError(
+            f'{source}: vertex coordinates reach {extent:.3g} m, beyond {MAX_COORDINATE:g} m '
+            '(meshes are in meters)')
     diagonal = float(np.linalg.norm(np.ptp(points, axis=0)))
     _, areas = _face_normals_areas(points, indices)
     if float(areas.sum()) <= tolerances.zero_area * diagonal ** 2:
@@ -378,6 +386,9 @@ def _build_model(vertices: Any, faces: Any, density: Optional[float], mass: Opti
         volume = None
         model_mass = given_mass
     radius = float(np.linalg.norm(points - center, axis=1).max())
+    derived = [model_mass, radius, *center] + ([] if volume is None else [volume])
+    if not np.all(np.isfinite(derived)):
+        raise InvalidInputError(f'{source}: the mass properties of the mesh are not finite')
     return ObjectModel(points, indices, center, model_mass, volume, radius, watertight, source)
 
 
