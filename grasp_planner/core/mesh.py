@@ -332,6 +332,11 @@ def _build_model(vertices: Any, faces: Any, density: Optional[float], mass: Opti
     import trimesh
 
     points, indices = _validated_arrays(vertices, faces, source, _count(max_faces, 'max_faces'))
+    extent = float(np.abs(points).max()) if points.size else 0.0
+    if extent > MAX_COORDINATE:
+        raise InvalidInputError(
+            f'{source}: vertex coordinates reach {extent:.3g} m, beyond {MAX_COORDINATE:g} m '
+            '(meshes are in meters)')
     given_mass = _positive_or_none(mass, 'mass')
     given_density = _positive_or_none(density, 'density')
     # process=True merges duplicate vertices (an STL stores each triangle's own corners), which
@@ -340,11 +345,6 @@ def _build_model(vertices: Any, faces: Any, density: Optional[float], mass: Opti
     mesh.remove_unreferenced_vertices()
     points = np.array(mesh.vertices, dtype=np.float64)
     indices = np.array(mesh.faces, dtype=np.intp)
-    extent = float(np.abs(points).max()) if points.size else 0.0
-    if extent > MAX_COORDINATE:
-        raise InvalidInputError(
-            f'{source}: vertex coordinates reach {extent:.3g} m, beyond {MAX_COORDINATE:g} m '
-            '(meshes are in meters)')
     diagonal = float(np.linalg.norm(np.ptp(points, axis=0)))
     _, areas = _face_normals_areas(points, indices)
     if float(areas.sum()) <= tolerances.zero_area * diagonal ** 2:
