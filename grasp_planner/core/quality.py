@@ -172,7 +172,7 @@ def evaluate_grasp(grasp: Grasp, cone_edges: int = 8, *,
     """
     if not isinstance(grasp, Grasp):
         raise InvalidInputError(f'grasp must be a Grasp, got {type(grasp).__name__}')
-    wrenches, _ = primitive_wrenches(grasp, validate_cone_edges(cone_edges))
+    wrenches, _ = primitive_wrenches(grasp, check_cone_edges(cone_edges))
     return evaluate_wrenches(wrenches, tolerances=tolerances)
 
 
@@ -310,11 +310,6 @@ def gws_epsilon(grasp: Grasp, cone_edges: int = 8, *, max_points: int = 5000,
         raise SolverError(f'qhull failed on the grasp wrench space: {error}') from error
     distance = float(np.min(-hull.equations[:, -1]))
     return max(distance, 0.0) * scale
-
-
-def validate_cone_edges(cone_edges: int) -> int:
-    """Return cone_edges as an int, or raise InvalidInputError naming it (m >= 3)."""
-    return check_cone_edges(cone_edges)
 
 
 def _check_wrenches(wrenches: ArrayLike) -> FloatArray:

@@ -25,7 +25,7 @@ from typing import Callable, Iterable, Iterator, Optional, Sequence
 from grasp_planner.core._typing import ArrayLike, FloatArray, IntArray
 from grasp_planner.core.contact import Contact, Grasp
 from grasp_planner.core.errors import InvalidInputError, SearchCancelled
-from grasp_planner.core.quality import evaluate_grasp, GraspQuality, validate_cone_edges
+from grasp_planner.core.quality import evaluate_grasp, GraspQuality
 from grasp_planner.core.search_fast import (
     combination_chunks,
     pruned_search,
@@ -34,6 +34,7 @@ from grasp_planner.core.search_fast import (
     SearchStats,
     wrench_blocks,
 )
+from grasp_planner.core.wrench import check_cone_edges
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -285,7 +286,7 @@ def _search(candidates: Sequence[Contact], fingers: int, center_of_mass: Optiona
     max_grasps = _check_count(max_grasps, 'max_grasps')
     if metric not in METRICS:
         raise InvalidInputError(f'metric must be one of {", ".join(METRICS)}, got {metric!r}')
-    cone_edges = validate_cone_edges(cone_edges)
+    cone_edges = check_cone_edges(cone_edges)
     scale = _check_torque_scale(torque_scale)
     center = _check_center(center_of_mass, contacts)
     if max_combinations is not None:
@@ -387,7 +388,7 @@ def rank_grasps_exhaustive(candidates: Sequence[Contact], fingers: int = 3,
     max_grasps = _check_count(max_grasps, 'max_grasps')
     if metric not in METRICS:
         raise InvalidInputError(f'metric must be one of {", ".join(METRICS)}, got {metric!r}')
-    cone_edges = validate_cone_edges(cone_edges)
+    cone_edges = check_cone_edges(cone_edges)
     scale = _check_torque_scale(torque_scale)
     center = _check_center(center_of_mass, contacts)
     kept = unique_candidate_indices(contacts, duplicate_tolerance)
