@@ -7,15 +7,17 @@ The cvxpy oracles build the wrench of each contact from its frame and lever arm 
 
 import importlib.util
 import math
+import threading
 
 import cvxpy as cp
-from grasp_factories import antipodal_pair, planar_pair, random_rotation, tripod
+from grasp_factories import antipodal_pair, planar_pair, random_grasp, random_rotation, tripod
 from grasp_planner.core import (
     Contact,
     ContactModel,
     forces,
     Grasp,
     InvalidInputError,
+    load_force_kernel,
     SolverError,
 )
 from grasp_planner.core.forces import (
@@ -705,11 +707,100 @@ def test_auto_uses_the_interior_point_kernel_once_compiled():
     solution = ForceOptimizer(grasp, solver='auto').solve(weight(1.0))
     assert solution.solver == 'interior_point' and solution.iterations > 0
     assert ForceOptimizer(grasp, solver=ForceSolver.AUTO).solver is ForceSolver.AUTO
-    # The default stays Clarabel for now.
-    assert ForceOptimizer(grasp).solver is ForceSolver.CLARABEL
-    assert ForceOptimizer(grasp).solve(weight(1.0)).solver == 'clarabel'
+    # The default is the interior point method; the one-shot functions keep their solvers.
+    assert ForceOptimizer(grasp).solver is ForceSolver.INTERIOR_POINT
+    assert ForceOptimizer(grasp).solve(weight(1.0)).solver == 'interior_point'
+    assert ForceOptimizer(grasp, solver='clarabel').solve(weight(1.0)).solver == 'clarabel'
     assert optimize_forces(grasp, weight(1.0)).solver == 'clarabel'
     assert optimize_forces_linearized(grasp, weight(1.0)).solver == 'osqp'
+
+
+@needs_numba
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_the_default_optimizer_matches_the_clarabel_reference(seed):
+    # ForceOptimizer(grasp) is the interior point method: the same answers as asking for it,
+    # and against optimize_forces (Clarabel) the same status and the same optimum to 1e-6
+    # relative on random grasps of every contact model.
+    rng = np.random.default_rng(seed)
+    answered = compared = 0
+    for model in ContactModel:
+        for num_contacts in (3, 4, 5):
+            grasp = random_grasp(rng, num_contacts, model=model, friction=0.6,
+                                 torsional_friction=0.01, tilt=0.4)
+            bound = None if num_contacts == 4 else 25.0
+            for objective in ForceObjective:
+                default = ForceOptimizer(grasp, objective, bound)
+                assert default.solver is ForceSolver.INTERIOR_POINT
+                explicit = ForceOptimizer(grasp, objective, bound, solver='interior_point')
+                for wrench in random_wrenches(grasp, 3, seed=int(rng.integers(2 ** 31))):
+                    solution = default.solve(wrench)
+                    exact = optimize_forces(grasp, wrench, objective, bound)
+                    np.testing.assert_array_equal(solution.forces, explicit.solve(wrench).forces)
+                    answered += solution.solver == 'interior_point'
+                    assert solution.status == exact.status
+                    if solution.ok:
+                        compared += 1
+                        assert_valid_solution(grasp, solution, wrench, bound)
+                        assert solution.objective == pytest.approx(
+                            exact.objective, rel=OPTIMUM_RTOL, abs=OPTIMUM_ATOL)
+                    else:
+                        assert_zero_solution(solution, grasp, wrench, exact.status)
+                assert default.fallback_count == explicit.fallback_count
+    total = len(ContactModel) * 3 * len(ForceObjective) * 3
+    assert compared >= total // 4
+    assert answered >= 0.97 * total
+
+
+@needs_numba
+def test_load_force_kernel_loads_the_kernel_for_every_later_optimizer():
+    waited = load_force_kernel()
+    assert isinstance(waited, float) and waited >= 0.0
+    assert forces._KERNEL.get() is not None
+    assert isinstance(load_force_kernel(timeout=0.0), float)
+    solution = ForceOptimizer(tripod(0.5), solver='auto').solve(weight(1.0))
+    assert solution.solver == 'interior_point'
+
+
+def test_load_force_kernel_reports_an_unavailable_kernel(monkeypatch):
+    kernel = forces._InteriorPointKernel()
+
+    def fail():
+        kernel._error = ImportError("No module named 'numba'")
+        kernel._ready.set()
+
+    monkeypatch.setattr(kernel, '_load', fail)
+    monkeypatch.setattr(forces, '_KERNEL', kernel)
+    with pytest.raises(SolverError, match='unavailable: No module named') as raised:
+        load_force_kernel()
+    assert isinstance(raised.value.__cause__, ImportError)
+    with pytest.raises(SolverError, match='unavailable'):
+        ForceOptimizer(tripod(0.5))
+
+
+def test_load_force_kernel_gives_up_after_its_timeout_and_loading_goes_on(monkeypatch):
+    kernel = forces._InteriorPointKernel()
+    release = threading.Event()
+
+    def load():
+        release.wait()
+        kernel._solve = object()
+        kernel._ready.set()
+
+    monkeypatch.setattr(kernel, '_load', load)
+    monkeypatch.setattr(forces, '_KERNEL', kernel)
+    try:
+        with pytest.raises(SolverError, match='not compiled in 0.0 s'):
+            load_force_kernel(timeout=0)
+    finally:
+        release.set()
+    load_force_kernel()
+    assert kernel.get() is not None
+
+
+@pytest.mark.parametrize('timeout', [-1.0, math.nan, math.inf, '1', True])
+def test_bad_load_force_kernel_timeout_is_rejected(timeout):
+    with pytest.raises(InvalidInputError, match='timeout'):
+        load_force_kernel(timeout)
 
 
 def test_auto_solves_with_clarabel_while_the_kernel_is_unavailable(monkeypatch):

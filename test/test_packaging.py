@@ -77,6 +77,17 @@ def test_core_loads_no_ros_modules():
     assert ros_modules(loaded) == [], 'grasp_planner.core must not import ROS modules'
 
 
+def test_core_import_leaves_numba_and_the_force_kernel_unloaded():
+    # numba (about 0.4 s) and the interior point kernel load only on demand: from
+    # load_force_kernel or the first ForceOptimizer that uses them, never on import.
+    loaded = modules_loaded_by('import grasp_planner.core')
+    assert [name for name in loaded if name.split('.')[0] in ('numba', 'llvmlite')] == []
+    assert 'grasp_planner.core._socp_ipm' not in loaded
+    loaded = modules_loaded_by(
+        'from grasp_planner.core import load_force_kernel; load_force_kernel()')
+    assert {'numba', 'grasp_planner.core._socp_ipm'} <= set(loaded)
+
+
 def test_ros_module_check_detects_message_packages():
     loaded = modules_loaded_by('import geometry_msgs.msg')
     assert 'geometry_msgs' in ros_modules(loaded)

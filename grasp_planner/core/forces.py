@@ -15,9 +15,12 @@ components; the soft-finger torsion is limited but never part of ``J``, since ne
 newton metres do not add up. ``G`` is :func:`grasp_planner.core.wrench.grasp_map` with physical
 torques (conventions in :mod:`grasp_planner.core`).
 
-:func:`optimize_forces` and :class:`ForceOptimizer` solve this second-order cone program exactly
-with Clarabel. :func:`optimize_forces_linearized` solves the sum-of-squares problem over the
-inner pyramidal cone with OSQP: an approximation (see its docstring).
+:func:`optimize_forces` solves this second-order cone program exactly with Clarabel, the
+reference. :class:`ForceOptimizer` sets it up once per grasp and re-solves it for many wrenches,
+by default with a compiled interior point method (:mod:`grasp_planner.core._socp_ipm`, numba)
+that hands what it cannot decide to Clarabel; :func:`load_force_kernel` loads that kernel ahead
+of the first optimizer. :func:`optimize_forces_linearized` solves the sum-of-squares problem
+over the inner pyramidal cone with OSQP: an approximation (see its docstring).
 """
 
 from __future__ import annotations
@@ -732,15 +735,58 @@ class _InteriorPointKernel:
 _KERNEL = _InteriorPointKernel()
 
 
+def load_force_kernel(timeout: Optional[float] = None) -> float:
+    """
+    Load the compiled interior point kernel of :class:`ForceOptimizer` now; return the wait.
+
+    The default ``ForceOptimizer(grasp)`` waits for this kernel in its constructor: about
+    0.6 s once per process from numba's on-disk cache, about 20 s when the cache is cold (once
+    per installation, and again after a change of :mod:`grasp_planner.core._socp_ipm`). Call
+    this at start-up (the node does) so that the first plan does not pay it. Later calls, and
+    the optimizers built after it, return at once. Importing :mod:`grasp_planner.core` does
+    not import numba: only this function, an optimizer with ``solver='interior_point'`` or
+    ``'auto'`` starts loading it (on a background thread, once per process).
+
+    Parameters
+    ----------
+    timeout : float or None [s]
+        The longest wait, >= 0; None waits until the kernel is loaded. When it runs out the
+        loading goes on in the background and a later call can succeed.
+
+    Returns
+    -------
+    float [s]
+        The time this call waited (0 or nearly so once the kernel is loaded).
+
+    Raises
+    ------
+    InvalidInputError
+        naming 'timeout' for a negative or non-finite value.
+    SolverError
+        when the timeout runs out first, or the kernel cannot be loaded (numba missing, or
+        its compiler failed); the cause is chained.
+
+    """
+    if timeout is not None:
+        if (isinstance(timeout, bool) or not isinstance(timeout, (int, float))
+                or not math.isfinite(timeout) or timeout < 0.0):
+            raise InvalidInputError(
+                f'timeout must be None or a finite number >= 0 [s], got {timeout!r}')
+        timeout = float(timeout)
+    start = time.perf_counter()
+    _KERNEL.wait(timeout)
+    return time.perf_counter() - start
+
+
 class ForceOptimizer:
     """
     Problem 5.5 for one grasp, set up once and re-solved for many wrenches.
 
-    With ``solver='interior_point'`` (or 'auto') the constructor eliminates the wrench
-    equation once: the contact variables are
-    ``x = x_p(w) + N y`` with N an orthonormal basis of the null space of the equality rows
-    (SVD) and ``x_p`` the pseudo-inverse solution, linear in w. That leaves a cone program in y
-    of half the size, with data linear in w and the same exact cones as
+    With ``solver='interior_point'`` (the default) or 'auto' the constructor eliminates the
+    wrench equation once: the contact variables are ``x = x_p(w) + N y`` with N an orthonormal
+    basis of the null space of the equality rows (SVD) and ``x_p`` the pseudo-inverse solution,
+    linear in w. That leaves a cone program in y of half the size, with data linear in w and
+    the same exact cones as
     :func:`optimize_forces` (second-order friction cones, torsion limits, the normal bound; the
     row f_z >= 0 that a friction cone with mu >= :data:`IMPLIED_NORMAL_FRICTION` implies is
     left out). :meth:`solve` runs a compiled primal-dual interior point method on it
@@ -753,18 +799,19 @@ class ForceOptimizer:
     starts cold (interior point methods gain little from warm starts), so an answer never
     depends on earlier calls. ``ForceSolution.solver`` says who answered.
 
-    ``solver`` chooses: 'interior_point' as above (the constructor waits for the compiled
-    kernel: under a second from numba's cache, tens of seconds on a cold cache, once per
-    installation); 'auto' the same once the kernel is loaded, and Clarabel until then (the
-    first such optimizer of a process starts loading it on a background thread, so which
-    solver answers depends on timing); 'clarabel' (for now the default: the node's recorded
-    replay outputs and its memory budget were made with Clarabel) builds the Clarabel solver
-    once and overwrites the wrench rows of its right-hand side in place
-    (``DefaultSolver.update(b=...)``) on every solve, bit for bit the answer of
-    :func:`optimize_forces`. The interior point method's optimum equals Clarabel's to 1e-6 and
-    better, but where the optimal forces are not unique (the contacts other than the most
-    loaded one for 'min_max_force', and to about sqrt(1e-8 J) for 'min_sum_squares') the two
-    solvers return different optimal points.
+    ``solver`` chooses: 'interior_point' (the default) as above. Its constructor waits for the
+    compiled kernel: about 0.6 s once per process from numba's on-disk cache, about 20 s on a
+    cold cache (once per installation); :func:`load_force_kernel` takes that wait at a time of
+    the caller's choosing. 'auto' the same once the kernel is loaded, and Clarabel until then
+    (the first such optimizer of a process starts loading it on a background thread, so which
+    solver answers depends on timing). 'clarabel' builds the Clarabel solver once and
+    overwrites the wrench rows of its right-hand side in place (``DefaultSolver.update(b=...)``)
+    on every solve, bit for bit the answer of :func:`optimize_forces`, the reference. The
+    interior point method's optimum equals Clarabel's to 1e-6 and better, but where the
+    optimal forces are not unique (the contacts other than the most loaded one for
+    'min_max_force', and to about sqrt(1e-8 J) for 'min_sum_squares') the two solvers return
+    different optimal points: forces that are both optimal, not bit for bit those of
+    :func:`optimize_forces`.
 
     Parameters
     ----------
@@ -777,7 +824,7 @@ class ForceOptimizer:
         Per-contact bound on f_z, > 0; None for unbounded (the node maps its parameter value 0
         to None).
     solver : str or ForceSolver
-        'clarabel' (default), 'interior_point' or 'auto'.
+        'interior_point' (default), 'auto' or 'clarabel'.
 
     Raises
     ------
@@ -785,19 +832,21 @@ class ForceOptimizer:
         (a ValueError) naming 'grasp', 'objective', 'max_normal_force' or 'solver'.
     SolverError
         when Clarabel rejects the problem data, or for 'interior_point' when the kernel cannot
-        be compiled.
+        be loaded (see :func:`load_force_kernel`).
 
     Notes
     -----
-    The optimizer holds a mutable Clarabel solver: use one instance per thread. The compiled
-    kernel releases the GIL and is cached in ``__pycache__`` beside its module (or numba's
-    user-wide cache directory when that is read-only).
+    The optimizer holds mutable state (the Clarabel solver it builds for a fallback, the
+    fallback count): use one instance per thread. The compiled kernel releases the GIL. numba
+    caches it in ``NUMBA_CACHE_DIR`` when that is set, else in ``__pycache__`` beside its
+    module, or in numba's user-wide cache directory (``~/.cache/numba``) when that is
+    read-only (a system-wide install).
 
     """
 
     def __init__(self, grasp: Grasp, objective: Union[ForceObjective, str] = 'min_max_force',
                  max_normal_force: Optional[float] = None, *,
-                 solver: Union[ForceSolver, str] = 'clarabel') -> None:
+                 solver: Union[ForceSolver, str] = 'interior_point') -> None:
         self._grasp = _check_grasp(grasp)
         self._objective = _check_objective(objective)
         self._max_normal_force = _check_max_normal_force(max_normal_force)
