@@ -5,8 +5,9 @@ Three tables, each a median per call over several repeats, as the ratio baseline
 
 - ``evaluate_grasp`` against scipy ``ConvexHull`` plus a closure LP (``linprog``) on the
   primitive wrenches of every grasp, for k = 3, 4, 5 contacts and m = 8, 16 cone edges;
-- ``optimize_forces`` (one shot: set-up and solve) and ``ForceOptimizer.solve`` (re-solve)
-  against the same min-max-force SOCP written in cvxpy, built and solved on every call, and
+- ``optimize_forces`` (one shot: set-up and solve, Clarabel) and ``ForceOptimizer.solve``
+  (re-solve, by default the compiled interior point method) against the same min-max-force
+  SOCP written in cvxpy, built and solved on every call, and
   as one cvxpy problem with the wrench as a Parameter, re-solved;
 - ``optimize_forces_linearized`` (the inner-pyramid QP on OSQP) and its gap to the exact
   sum-of-squares optimum.
@@ -250,7 +251,7 @@ def force_table(repeats: int, wrench_count: int) -> str:
     for count in CONTACT_COUNTS:
         grasp = sphere_grasp(count)
         wrenches = list(sample_wrenches(wrench_count, seed=count))
-        optimizer = ForceOptimizer(grasp, solver='interior_point')
+        optimizer = ForceOptimizer(grasp)   # the default: the compiled interior point method
         baseline = CvxpyForces(grasp)
         # cvxpy's build + solve is slow: time it on fewer wrenches, each against ours.
         one_shot, built = median_call_times(
@@ -327,8 +328,10 @@ def run(quick: bool = False) -> str:
         '',
         '### Exact force optimization: `optimize_forces` and `ForceOptimizer.solve`',
         '',
-        'Objective min max_i ||f_i||; `ForceOptimizer.solve` is its compiled interior point '
-        'method (details in the section on repeated force optimization). Baselines: the same '
+        'Objective min max_i ||f_i||; `optimize_forces` is the one-shot SOCP on Clarabel, and '
+        '`ForceOptimizer.solve` the re-solve with the default solver, the compiled interior '
+        "point method (details, and Clarabel in place, `solver='clarabel'`, as a baseline, in "
+        'the section on repeated force optimization). Baselines here: the same '
         'SOCP in cvxpy (Clarabel backend), '
         'built and solved on every call; and one cvxpy problem with the wrench as a '
         "`cp.Parameter`, re-solved. The last column compares our optimum with cvxpy's.",

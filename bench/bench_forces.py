@@ -4,8 +4,9 @@ Benchmark of repeated force optimization: ``ForceOptimizer.solve`` (issue 6, tar
 Two tables:
 
 - per grasp (k = 3, 4, 5 hard fingers on a sphere, random wrenches): the median time of one
-  ``ForceOptimizer.solve`` with the compiled interior point method, against the same optimizer
-  on Clarabel with in-place data updates, Clarabel with equilibration and iterative refinement
+  ``ForceOptimizer.solve`` with the compiled interior point method (the default), against the
+  baselines: the same optimizer on Clarabel with in-place data updates
+  (``solver='clarabel'``), Clarabel with equilibration and iterative refinement
   off (its fastest settings here), and a cvxpy problem with the wrench as a ``cp.Parameter``,
   re-solved; with the largest relative deviation of the optimum from the one-shot exact SOCP
   (``optimize_forces``) and the number of solves that fell back to Clarabel;
@@ -17,6 +18,9 @@ Timing: the functions take turns in blocks (each solves all wrenches of a pass i
 that a change of machine load affects all of them alike while cvxpy's large working set does
 not evict the others' caches on every call; medians over all calls of all passes.
 
+The kernel's load time is measured in a new interpreter (in this one an earlier benchmark may
+have loaded it already).
+
 Run it through ``make bench`` (bench/run.py) or alone: ``python -m bench.bench_forces``.
 """
 
@@ -24,6 +28,8 @@ from __future__ import annotations
 
 import math
 import statistics
+import subprocess
+import sys
 import time
 from typing import Any, Callable, Optional, Sequence
 
@@ -33,6 +39,7 @@ from grasp_planner.core import (
     ForceOptimizer,
     ForceSolution,
     Grasp,
+    load_force_kernel,
     optimize_forces,
 )
 from grasp_planner.core import forces
@@ -224,6 +231,14 @@ def random_table(count: int, seed: int = 2026) -> str:
     ])
 
 
+def kernel_load_time() -> float:
+    """Return the seconds ``load_force_kernel()`` waits in a new interpreter [s]."""
+    script = 'from grasp_planner.core import load_force_kernel; print(load_force_kernel())'
+    result = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                            check=True, timeout=600)
+    return float(result.stdout.split()[-1])
+
+
 def run(quick: bool = False) -> str:
     """
     Run the force optimization benchmark and return its markdown section.
@@ -242,9 +257,8 @@ def run(quick: bool = False) -> str:
     repeats = 2 if quick else 7
     wrench_count = 10 if quick else 50
     instances = 100 if quick else 1000
-    start = time.perf_counter()
-    ForceOptimizer(sphere_grasp(4), solver='interior_point')   # compile or load the kernel
-    compile_time = time.perf_counter() - start
+    load_force_kernel()   # compile the kernel here if numba's cache is cold, not below
+    load_time = kernel_load_time()
     table, figures = grasp_table(repeats, wrench_count)
     verdict = ('met' if figures['median'] <= TARGET_MICROSECONDS
                and figures['ratio'] >= TARGET_RATIO and figures['deviation'] <= 1e-6
@@ -255,17 +269,18 @@ def run(quick: bool = False) -> str:
         'Objective min max_i ||f_i||, exact second-order friction cones. '
         "`ForceOptimizer(grasp, solver='interior_point')` eliminates G f = w once per grasp (a "
         'null-space basis) and solves the reduced cone program with a compiled primal-dual '
-        'interior point method (numba), falling back to Clarabel when it cannot decide (the '
-        "default is still `solver='clarabel'`). Baselines in the same process: the same "
-        'optimizer on '
-        "Clarabel with in-place updates of the wrench rows (`solver='clarabel'`), Clarabel "
+        'interior point method (numba), falling back to Clarabel when it cannot decide; it is '
+        'the default, `ForceOptimizer(grasp)`. Baselines in the same process: the same '
+        "optimizer on Clarabel with in-place updates of the wrench rows (`solver='clarabel'`, "
+        'bit for bit `optimize_forces`), Clarabel '
         'with equilibration and iterative refinement off, and cvxpy with the wrench as a '
         '`cp.Parameter` (Clarabel backend). Grasps: hard fingers, mu = 0.5, on a 5 cm sphere; '
         f'{wrench_count} random feasible wrenches (forces of about 5 N, torques of about '
         f'0.1 N m), {repeats} passes, the functions taking turns in blocks of all wrenches. '
         'The deviation is relative to the one-shot exact SOCP (`optimize_forces`, Clarabel). '
-        f"Loading the compiled kernel took {compile_time:.1f} s in this process (from numba's "
-        'cache, or a compilation when the cache was cold).',
+        'An optimizer waits for the compiled kernel once per process (or `load_force_kernel()` '
+        f"does): {load_time:.1f} s in a new interpreter, from numba's on-disk cache (a cold "
+        'cache compiles it once, about 20 s).',
         '',
         table,
         '',
