@@ -1,0 +1,136 @@
+"""
+The executor of the grasp_planner node: short callbacks inline, the rest on a thread pool.
+
+rclpy's MultiThreadedExecutor (Jazzy, rclpy 7.1) cannot keep up with a 200 Hz subscription:
+each ready callback becomes a task that is handed to its thread pool, and until a pool thread
+has started it the task is still "not executing", so the spinning thread yields and resubmits
+it in a loop that holds the GIL (ros2/rclpy#1452, fixed upstream by ros2/rclpy#1547 in late
+2025, after Jazzy's 7.1 series). Measured here, a node on it received 15-30 % of a 200 Hz
+WrenchStamped stream; on a SingleThreadedExecutor it received all of them. A single thread is
+no option for this node, though: ``~/plan`` waits for the planning worker, and a mesh given by
+parameter or topic takes a while to load.
+
+:class:`GraspPlannerExecutor` runs callbacks of an :class:`InlineCallbackGroup` on the
+spinning thread, as the SingleThreadedExecutor does, one at a time and in order; every other
+callback goes to a thread pool, as with the MultiThreadedExecutor, but a task handed to the
+pool is taken out of the executor's task list until it has run, so it is never resubmitted.
+The node keeps its input subscriptions and timers in inline groups and its services,
+parameter callbacks and mesh subscription elsewhere.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+import os
+import threading
+from typing import Any, Callable, Optional
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.context import Context
+from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
+                             ShutdownException, TimeoutException)
+from rclpy.task import Future
+
+__all__ = ['GraspPlannerExecutor', 'InlineCallbackGroup']
+
+
+class InlineCallbackGroup(MutuallyExclusiveCallbackGroup):
+    """
+    Callbacks that :class:`GraspPlannerExecutor` runs on its spinning thread.
+
+    They must be short (well under a millisecond): while one runs, no other callback of the
+    executor is dispatched. On any other executor this is a MutuallyExclusiveCallbackGroup.
+    """
+
+
+class GraspPlannerExecutor(Executor):
+    """
+    Run inline callback groups on the spinning thread and the others on a thread pool.
+
+    Parameters
+    ----------
+    num_threads : int or None
+        Threads of the pool; by default the number of CPUs this process may run on, at least 2.
+    context : Context or None
+        The rclpy context; the default context when None.
+
+    """
+
+    def __init__(self, num_threads: Optional[int] = None, *,
+                 context: Optional[Context] = None) -> None:
+        super().__init__(context=context)
+        if num_threads is None:
+            num_threads = max(2, len(os.sched_getaffinity(0))
+                              if hasattr(os, 'sched_getaffinity') else (os.cpu_count() or 2))
+        self._pool = ThreadPoolExecutor(num_threads, thread_name_prefix='grasp_planner_cb')
+        self._submitted_lock = threading.Lock()
+        self._submitted: set[Future] = set()
+        self._pool_tasks: list[Future] = []
+        # The task list is private to rclpy's Executor: without it (another rclpy), a queued
+        # task can be yielded again, and the dedup set below keeps it from running twice.
+        self._can_hold_tasks = hasattr(self, '_tasks') and hasattr(self, '_tasks_lock')
+
+    def spin_once(self, timeout_sec: Optional[float] = None) -> None:
+        """Wait for one ready callback (at most ``timeout_sec``) and dispatch it."""
+        self._spin_once_impl(timeout_sec)
+
+    def spin_once_until_future_complete(self, future: Future,
+                                        timeout_sec: Optional[float] = None) -> None:
+        """Like :meth:`spin_once`, returning early once ``future`` is done."""
+        future.add_done_callback(lambda _: self.wake())
+        self._spin_once_impl(timeout_sec, future.done)
+
+    def shutdown(self, timeout_sec: Optional[float] = None) -> bool:
+        """Stop dispatching, wait for running callbacks (as Executor does), stop the pool."""
+        done = super().shutdown(timeout_sec)
+        self._pool.shutdown(wait=False)
+        return done
+
+    def _spin_once_impl(self, timeout_sec: Any = None,
+                        wait_condition: Callable[[], bool] = lambda: False) -> None:
+        try:
+            handler, entity, node = self.wait_for_ready_callbacks(timeout_sec, None,
+                                                                  wait_condition)
+        except (ExternalShutdownException, ShutdownException, TimeoutException,
+                ConditionReachedException):
+            return
+        if isinstance(getattr(entity, 'callback_group', None), InlineCallbackGroup):
+            handler()
+            handler.result()  # raises what the callback raised, as SingleThreadedExecutor
+        else:
+            self._submit(handler, entity, node)
+        self._raise_pool_exceptions()
+
+    def _submit(self, task: Future, entity: Any, node: Any) -> None:
+        with self._submitted_lock:
+            if task in self._submitted:
+                return
+            self._submitted.add(task)
+        if self._can_hold_tasks:
+            with self._tasks_lock:
+                self._tasks = [t for t in self._tasks if t[0] is not task]
+        self._pool_tasks.append(task)
+        try:
+            self._pool.submit(self._run, task, entity, node)
+        except RuntimeError:  # the pool is shut down: so is the executor
+            with self._submitted_lock:
+                self._submitted.discard(task)
+
+    def _run(self, task: Any, entity: Any, node: Any) -> None:
+        try:
+            task()
+        finally:
+            with self._submitted_lock:
+                self._submitted.discard(task)
+            if not task.done() and self._can_hold_tasks:
+                # A coroutine waiting on something: back to the list, to be resumed.
+                with self._tasks_lock:
+                    self._tasks.append((task, entity, node))
+                guard = self._guard
+                if guard is not None:
+                    guard.trigger()
+
+    def _raise_pool_exceptions(self) -> None:
+        for task in [t for t in self._pool_tasks if t.done()]:
+            self._pool_tasks.remove(task)
+            task.result()  # raises what the callback raised, as MultiThreadedExecutor
