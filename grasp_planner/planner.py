@@ -43,9 +43,11 @@ from grasp_planner.core import (
     ForceSolution,
     Grasp,
     GraspPlannerError,
+    load_force_kernel,
     rank_grasps,
     RankedGrasp,
     SearchCancelled,
+    SolverError,
 )
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.frames import grasp_frame
@@ -220,6 +222,8 @@ class PlanResult:
     object_mass : the mass [kg] whose weight the plan holds (when no external wrench arrived)
     candidates_source : 'topic' or 'object_model', '' before there are candidates
     combinations : C(candidates, fingers), the search's size
+    plan_serial : the number of the PLANNED plan whose grasps these are (1, 2, ... per
+        planner; a REOPTIMIZE result keeps its plan's number), 0 for results not planned
     """
 
     status: PlanStatus
@@ -235,6 +239,7 @@ class PlanResult:
     object_mass: float = 0.0
     candidates_source: str = ''
     combinations: int = 0
+    plan_serial: int = 0
 
     @property
     def best(self) -> Optional[PlannedGrasp]:
@@ -436,6 +441,23 @@ class _ModelCandidates:
     candidates: CandidateSet
 
 
+@dataclass(frozen=True, eq=False)
+class _Serving:
+    """The last PLANNED result with its best grasp's optimizer: what a new wrench re-solves."""
+
+    result: PlanResult
+    optimizer: ForceOptimizer
+    inputs: tuple[object, ...]
+
+    @property
+    def params(self) -> GraspPlannerParameters:
+        return self.inputs[0]  # type: ignore[return-value]
+
+    @property
+    def model(self) -> Optional[ObjectModel]:
+        return self.inputs[3]  # type: ignore[return-value]
+
+
 class GraspPlanner:
     """
     Latest inputs and parameters, and the planning logic of the node (no ROS).
@@ -447,8 +469,9 @@ class GraspPlanner:
         object-frame origin by default (an object model gives its own)
     bandit_seed : seed of the bandit's Thompson draws; None draws one from the OS
 
-    Setters and :meth:`plan` may be called from different threads: inputs are guarded by a
-    lock and planning is serialized (the force optimizers belong to the planning thread).
+    Setters, :meth:`plan` and :meth:`reoptimize_last` may be called from different threads:
+    inputs are guarded by a lock, planning is serialized, and the force optimizers solve one
+    at a time.
 
     """
 
@@ -463,14 +486,22 @@ class GraspPlanner:
         self._pose: Optional[ObjectPose] = None
         self._candidates: Optional[CandidateSet] = None
         self._external: Optional[ExternalWrench] = None
+        self._solve_lock = threading.Lock()
         self._ranking: Optional[_Ranking] = None
-        self._last: Optional[PlanResult] = None
-        self._last_inputs: tuple[object, ...] = ()
+        # The servable plans by plan_serial: the newest, and the one before it until the node
+        # has published the newest (reoptimize_last serves the published one).
+        self._servings: dict[int, _Serving] = {}
+        self._serial = 0
         self._best_index = 0
         self._model: Optional[ObjectModel] = None
         self._model_candidates: Optional[_ModelCandidates] = None
         self._bandit_seed = bandit_seed
         self._bandit: Optional[BanditSession] = None
+        self._force_solver: Optional[str] = None
+        try:  # start loading the force optimizers' compiled kernel on its own thread
+            load_force_kernel(0.0)
+        except SolverError:
+            pass  # still loading (or unavailable: the first plan finds out)
 
     @property
     def params(self) -> GraspPlannerParameters:
@@ -618,6 +649,7 @@ class GraspPlanner:
         with self._plan_lock:
             # Sampling candidates on a new object model is done once, outside the timing.
             params, pose, candidates, external, model, error = self._inputs_and_candidates()
+            self._choose_force_solver()  # once: waits for the compiled kernel, untimed
             start = time.perf_counter()
             if error:
                 return self._not_planned(PlanStatus.FAILED, 'model_sampling', start, pose,
@@ -625,17 +657,29 @@ class GraspPlanner:
                                          f'{error}')
             result = self._plan(params, pose, candidates, external, model, now_ns, start)
             result = replace(result, planning_time=time.perf_counter() - start)
+            servings: dict[int, _Serving] = {}
             if result.status is PlanStatus.PLANNED:
-                self._last = result
-                self._last_inputs = (params, pose, candidates, model)
+                self._serial += 1
+                result = replace(result, plan_serial=self._serial)
+                ranking = self._ranking
+                if (result.grasps and ranking is not None
+                        and len(ranking.optimizers) == len(result.grasps)):
+                    servings[self._serial] = _Serving(
+                        result, ranking.optimizers[self._best_index],
+                        (params, pose, candidates, model))
+            with self._lock:
+                # A plan that did not succeed stops the serving of the earlier ones.
+                if result.status is PlanStatus.PLANNED and self._serial - 1 in self._servings:
+                    servings[self._serial - 1] = self._servings[self._serial - 1]
+                self._servings = servings
             return result
 
     def reoptimize(self, now_ns: int) -> PlanResult:
         """
         Re-solve the best grasp's contact forces for the latest external wrench.
 
-        Falls back to :meth:`plan` when the parameters, the pose or the candidates changed
-        since the last PLANNED result (or there is none).
+        Falls back to :meth:`plan` when the parameters, the pose, the candidates or the object
+        model changed since the last PLANNED result (or there is none).
 
         Returns
         -------
@@ -645,32 +689,90 @@ class GraspPlanner:
         """
         with self._plan_lock:
             params, pose, candidates, external, model, _ = self._inputs_and_candidates()
-            last, ranking = self._last, self._ranking
-            if (last is None or pose is None or ranking is None or not last.grasps
-                    or (params, pose, candidates, model) != self._last_inputs
-                    or len(ranking.optimizers) != len(last.grasps)):
+            serving = self._servings.get(self._serial)
+            if (serving is None or pose is None
+                    or (params, pose, candidates, model) != serving.inputs):
                 return self.plan(now_ns)
-            start = time.perf_counter()
-            stale = self._stale_reason(params, pose, candidates, external, now_ns)
-            if stale:
-                return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose)
-            mass = object_mass_of(params, model)[0]
-            applied = -external_wrench_in_object_frame(params, pose, external, mass)
-            try:
-                solution = ranking.optimizers[self._best_index].solve(applied)
-            except GraspPlannerError as error:
-                return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
-                                         f'force optimization failed: {error}')
-            if not solution.ok:
-                return self._infeasible(solution, start, pose)
-            best = replace(last.grasps[0], force=solution)
-            result = replace(last, kind=PlanKind.REOPTIMIZE, grasps=(best,) + last.grasps[1:],
-                             stamp_ns=self._stamp(pose, candidates, external, now_ns),
-                             applied_wrench=applied, object_mass=mass,
-                             message=self._message(best, len(last.grasps)),
-                             planning_time=time.perf_counter() - start)
-            self._last = result
+            result = self._resolve(serving, params, pose, candidates, external, model, now_ns)
+            self._keep(serving, result)
             return result
+
+    def reoptimize_last(self, now_ns: int, plan_serial: int) -> Optional[PlanResult]:
+        """
+        Re-solve a plan's best grasp for the latest external wrench, without planning.
+
+        For the wrench callback: it never waits for a running plan. It serves the PLANNED
+        result numbered ``plan_serial`` (the one the node published) while it is the newest
+        plan or the one before it, and while the parameters and the object model are those
+        it was planned with, even when a newer pose or candidate set has arrived (its plan is
+        then on its way and replaces this one once published); the wrench is taken to the
+        object frame with the latest pose. After a plan that did not succeed, nothing is
+        served.
+
+        Parameters
+        ----------
+        now_ns : int
+            The node's clock [ns]; 0 skips the age checks.
+        plan_serial : int
+            ``PlanResult.plan_serial`` of the plan to serve.
+
+        Returns
+        -------
+        PlanResult of kind REOPTIMIZE, a STALE_INPUT, FAILED or FORCE_INFEASIBLE result for
+        this wrench, or None when that plan is not served (then :meth:`reoptimize` is the way)
+
+        """
+        serving = self._servings.get(plan_serial)
+        if serving is None:
+            return None
+        params, pose, candidates, external, model = self._inputs()
+        if pose is None or params != serving.params or model is not serving.model:
+            return None
+        candidates = candidates if candidates is not None else serving.inputs[2]
+        result = self._resolve(serving, params, pose, candidates, external, model, now_ns)
+        return result if self._keep(serving, result) else None
+
+    def _resolve(self, serving: _Serving, params: GraspPlannerParameters, pose: ObjectPose,
+                 candidates: Any, external: Optional[ExternalWrench],
+                 model: Optional[ObjectModel], now_ns: int) -> PlanResult:
+        """Re-solve the served best grasp for ``external``: a REOPTIMIZE or a fault result."""
+        start = time.perf_counter()
+        stale = self._stale_reason(params, pose, candidates, external, now_ns)
+        if stale:
+            return self._not_planned(PlanStatus.STALE_INPUT, stale, start, pose)
+        mass = object_mass_of(params, model)[0]
+        applied = -external_wrench_in_object_frame(params, pose, external, mass)
+        try:
+            with self._solve_lock:
+                solution = serving.optimizer.solve(applied)
+        except GraspPlannerError as error:
+            return self._not_planned(PlanStatus.FAILED, 'core_error', start, pose,
+                                     f'force optimization failed: {error}')
+        if not solution.ok:
+            return self._infeasible(solution, start, pose)
+        last = serving.result
+        best = replace(last.grasps[0], force=solution)
+        return replace(last, kind=PlanKind.REOPTIMIZE, grasps=(best,) + last.grasps[1:],
+                       stamp_ns=self._stamp(pose, candidates, external, now_ns),
+                       object_pose=pose, applied_wrench=applied, object_mass=mass,
+                       message=self._message(best, len(last.grasps)),
+                       planning_time=time.perf_counter() - start)
+
+    def _keep(self, serving: _Serving, result: PlanResult) -> bool:
+        """
+        Make a PLANNED re-solve of ``serving`` the served result of its plan.
+
+        Returns False when that plan is no longer served (then the result is not kept), True
+        otherwise.
+        """
+        serial = serving.result.plan_serial
+        with self._lock:
+            current = self._servings.get(serial)
+            if current is None:
+                return False
+            if result.status is PlanStatus.PLANNED:
+                self._servings = {**self._servings, serial: replace(current, result=result)}
+            return True
 
     def _not_planned(self, status: PlanStatus, reason: str, start: float,
                      pose: Optional[ObjectPose], message: str = '', **extra: Any) -> PlanResult:
@@ -761,11 +863,28 @@ class GraspPlanner:
             reranked.sort(key=lambda g: nominal.index(g.contact_indices))
         return tuple(reranked[:params.max_grasps])
 
-    @staticmethod
-    def _optimizers(params: GraspPlannerParameters,
+    def _choose_force_solver(self) -> str:
+        """
+        Return the force optimizers' solver, deciding it on the first call.
+
+        The compiled interior point method (ForceOptimizer's default), waiting for its kernel
+        to load (well under a second from numba's cache, about 20 s on a cold one); Clarabel,
+        with a warning, when the kernel cannot be loaded.
+        """
+        if self._force_solver is None:
+            try:
+                load_force_kernel()
+                self._force_solver = 'interior_point'
+            except SolverError as error:
+                _LOG.warning('contact forces by Clarabel: %s', error)
+                self._force_solver = 'clarabel'
+        return self._force_solver
+
+    def _optimizers(self, params: GraspPlannerParameters,
                     grasps: Sequence[RankedGrasp]) -> tuple[ForceOptimizer, ...]:
         bound = params.max_normal_force if params.max_normal_force > 0.0 else None
-        return tuple(ForceOptimizer(g.grasp, params.force_objective, bound)
+        solver = self._choose_force_solver()
+        return tuple(ForceOptimizer(g.grasp, params.force_objective, bound, solver=solver)
                      for g in grasps)
 
     def _plan(self, params: GraspPlannerParameters, pose: Optional[ObjectPose],
@@ -796,7 +915,8 @@ class GraspPlanner:
         try:
             ranking = self._rank(params, candidates, model,
                                  lambda: time.perf_counter() - start > params.planning_timeout)
-            solutions = [optimizer.solve(applied) for optimizer in ranking.optimizers]
+            with self._solve_lock:
+                solutions = [optimizer.solve(applied) for optimizer in ranking.optimizers]
         except SearchCancelled:
             elapsed = time.perf_counter() - start
             return self._not_planned(PlanStatus.TIMEOUT, 'planning_timeout', start, pose,

@@ -193,6 +193,70 @@ def test_reoptimize_plans_in_full_after_new_candidates():
     assert GraspPlanner(from_values({})).reoptimize(NOW).status is PlanStatus.NO_OBJECT_POSE
 
 
+def test_reoptimize_last_serves_the_published_plan_while_a_newer_one_is_pending():
+    planner = planner_with(ring(4))
+    first = planner.plan(NOW)
+    assert first.plan_serial == 1
+    assert planner.reoptimize_last(NOW, 0) is None  # nothing published yet
+    # New candidates and a new pose: their plan is on its way; the wrench is answered now,
+    # for the published grasp, with the latest pose.
+    rotation = random_rotation(np.random.default_rng(4))
+    planner.set_candidates(ring(6), NOW + 1, in_world_frame=False)
+    planner.set_object_pose(rotation, np.array([0.1, 0.0, 0.2]), NOW + 2)
+    push = np.array([0.5, 0.0, -3.0, 0.0, 0.01, 0.0])
+    planner.set_external_wrench(push, NOW + 3, in_world_frame=True)
+    served = planner.reoptimize_last(NOW + 3, first.plan_serial)
+    assert served.status is PlanStatus.PLANNED and served.kind is PlanKind.REOPTIMIZE
+    assert served.plan_serial == 1 and served.grasps[0].ranked is first.grasps[0].ranked
+    assert served.object_pose.stamp_ns == NOW + 2 and served.stamp_ns == NOW + 3
+    wrenches, positions = world_wrenches(served)
+    np.testing.assert_allclose(wrenches[:, :3].sum(axis=0), -push[:3], atol=1e-6)
+    com = np.array([0.1, 0.0, 0.2])
+    torque = np.cross(positions - com, wrenches[:, :3]).sum(axis=0) + wrenches[:, 3:].sum(0)
+    np.testing.assert_allclose(torque, -push[3:], atol=1e-6)
+    # The worker's path plans the new inputs; until the node publishes plan 2, plan 1 is
+    # still served, and plan 2 is too.
+    second = planner.reoptimize(NOW + 3)
+    assert second.kind is PlanKind.PLAN and second.plan_serial == 2
+    assert planner.reoptimize_last(NOW + 3, 1) is not None
+    assert planner.reoptimize_last(NOW + 3, 2).plan_serial == 2
+    planner.plan(NOW + 3)
+    assert planner.reoptimize_last(NOW + 3, 1) is None  # two plans later
+
+
+def test_reoptimize_last_matches_the_workers_reoptimization():
+    planner = planner_with(ring(5))
+    planner.plan(NOW)
+    planner.set_external_wrench([1.0, 0.0, -2.0, 0.0, 0.0, 0.02], NOW + 1, in_world_frame=True)
+    fast = planner.reoptimize_last(NOW + 1, 1)
+    slow = planner.reoptimize(NOW + 1)
+    assert fast.kind is slow.kind is PlanKind.REOPTIMIZE
+    np.testing.assert_array_equal(fast.grasps[0].force.forces, slow.grasps[0].force.forces)
+    assert fast.stamp_ns == slow.stamp_ns and fast.message == slow.message
+
+
+def test_reoptimize_last_serves_nothing_after_a_parameter_change_or_a_failed_plan():
+    planner = planner_with(ring(5))
+    planner.plan(NOW)
+    planner.set_parameters(from_values({'friction_coefficient': 0.8}))
+    assert planner.reoptimize_last(NOW, 1) is None  # the worker replans first
+    planner.set_parameters(from_values({}))
+    assert planner.reoptimize_last(NOW, 1) is not None
+    planner.set_parameters(from_values({'max_combinations': 3}))
+    assert planner.plan(NOW).status is PlanStatus.TOO_MANY_COMBINATIONS
+    planner.set_parameters(from_values({}))
+    assert planner.reoptimize_last(NOW, 1) is None
+
+
+def test_reoptimize_last_reports_an_infeasible_wrench_without_dropping_the_plan():
+    planner = planner_with(ring(3), max_normal_force=5.0)
+    planner.plan(NOW)
+    planner.set_external_wrench([0.0, 0.0, -1000.0, 0.0, 0.0, 0.0], NOW, in_world_frame=True)
+    assert planner.reoptimize_last(NOW, 1).status is PlanStatus.FORCE_INFEASIBLE
+    planner.set_external_wrench([0.0, 0.0, -1.0, 0.0, 0.0, 0.0], NOW, in_world_frame=True)
+    assert planner.reoptimize_last(NOW, 1).has_contact_wrenches
+
+
 def test_force_parameters_keep_the_ranking():
     planner = planner_with(ring(5))
     first = planner.plan(NOW)
