@@ -5,8 +5,11 @@ A thin rclpy node (DESIGN.md section 4, docs/node.md, docs/reliability.md): call
 messages with :mod:`msg_adapters` and store them in a ROS-free
 :class:`~grasp_planner.planner.GraspPlanner`; planning runs on a
 :class:`~grasp_planner.planner.PlanningWorker` thread, which also publishes, so the executor
-never waits for a plan. Parameters come from the one table in :mod:`grasp_planner.parameters`
-and are read through a frozen snapshot.
+never waits for a plan. A new external wrench is the exception: the callback re-solves the
+published best grasp itself (well under a millisecond) and publishes ``~/contact_wrenches``
+only, so a controller's wrench stream is answered at its rate even while a plan runs.
+Parameters come from the one table in :mod:`grasp_planner.parameters` and are read through a
+frozen snapshot.
 
 The node is a trust boundary between perception and a controller: every rejected input is
 counted per reason, with a throttled warning; a plan that fails, times out or has no feasible
@@ -24,6 +27,7 @@ from concurrent.futures import CancelledError
 from contextlib import contextmanager
 from functools import partial
 import json
+import sys
 import threading
 import traceback
 from typing import Any, Callable, Iterator, Optional
@@ -33,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from grasp_planner.bandit import BanditStateError
 from grasp_planner.core.mesh import DEFAULT_MAX_FACES, ObjectModel
+from grasp_planner.executor import GraspPlannerExecutor, InlineCallbackGroup
 from grasp_planner.parameters import (
     descriptors,
     from_values,
@@ -59,7 +64,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -95,6 +100,9 @@ OUTCOME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 DIAGNOSTICS_PERIOD = 1.0
 #: Period [s] of the check that withdraws contact wrenches older than max_input_age.
 COMMAND_CHECK_PERIOD = 0.1
+#: Thread switch interval of the node's process [s] (Python's default is 0.005): how long a
+#: callback may wait for the interpreter lock while the planning worker runs Python code.
+SWITCH_INTERVAL = 0.001
 #: Largest number of triangles accepted on ~/object_mesh (and from object_mesh files).
 MAX_MESH_FACES = DEFAULT_MAX_FACES
 #: Statuses that are faults: diagnostics ERROR, a logged error, nothing new published.
@@ -243,6 +251,7 @@ class GraspPlannerNode(Node):
             msg_adapters.seconds_to_ns(params.sync_slop))
         self._command_stamp_ns: Optional[int] = None
         self._command_state = 'none'
+        self._published_serial = 0
         self._model_source: Optional[ModelSource] = None
         self._model_error = ''
         if params.object_mesh:
@@ -258,8 +267,9 @@ class GraspPlannerNode(Node):
         self._diagnostics_pub = self._own(self.destroy_publisher, self.create_publisher(
             DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS))
         # Inputs in a group of their own, so that at high input rates the default group
-        # (parameter and lifecycle services) is not queued behind them.
-        inputs = MutuallyExclusiveCallbackGroup()
+        # (parameter and lifecycle services) is not queued behind them. They are short: on
+        # the node's executor (spin) they run inline on its spinning thread (executor.py).
+        inputs = InlineCallbackGroup()
         for kind, topic, callback, qos in (
                 (PoseStamped, '~/object_pose', self._on_object_pose, INPUT_QOS),
                 (PoseArray, '~/contact_candidates', self._on_candidates, INPUT_QOS),
@@ -279,7 +289,7 @@ class GraspPlannerNode(Node):
             Trigger, '~/plan', self._on_plan, callback_group=ReentrantCallbackGroup()))
         self._own(self.destroy_service, self.create_service(Trigger, '~/status',
                                                             self._on_status))
-        timers = MutuallyExclusiveCallbackGroup()
+        timers = InlineCallbackGroup()
         self._timers = [self._own(self.destroy_timer, self.create_timer(
             period, callback, callback_group=timers)) for period, callback in (
                 (self._diagnostics_period, self._publish_diagnostics),
@@ -304,7 +314,8 @@ class GraspPlannerNode(Node):
 
     def _cleanup(self) -> None:
         """Stop the worker and destroy every topic, service and timer; forget the inputs."""
-        self._active = False
+        with self._publish_lock:  # a wrench callback publishing now finishes first
+            self._active = False
         if not self._worker.stop(timeout=2.0 * self._params.planning_timeout + 1.0):
             self.get_logger().warning('the planning worker did not stop in time')
         for destroy, entity in reversed(self._entities):
@@ -356,7 +367,8 @@ class GraspPlannerNode(Node):
                 object_transform=_IDENTITY)
             self._planner.set_external_wrench(wrench, self._checked_stamp(msg.header.stamp),
                                               msg.header.frame_id == p.world_frame)
-            self._request(PlanKind.REOPTIMIZE)
+            if self._active and not self._reoptimize_here():
+                self._request(PlanKind.REOPTIMIZE)
 
     def _on_object_mesh(self, msg: Mesh) -> None:
         with self._rejecting('object_mesh'):
@@ -412,7 +424,9 @@ class GraspPlannerNode(Node):
             'received': {t: received.get(t, 0) for t in INPUT_TOPICS},
             'published': {t: published.get(t, 0) for t in OUTPUT_TOPICS},
             'busy': busy, 'diagnostics_due': any(d is not None and d <= 0 for d in due),
-            'planning': self._worker.stats()})
+            'planning': self._worker.stats(),
+            'last_planning_time_s': None if self._last_result is None
+            else self._last_result.planning_time})
         return response
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -571,6 +585,35 @@ class GraspPlannerNode(Node):
         for note in notes:
             self.get_logger().warning(f'object mesh: {note}')
 
+    # The wrench callback's own re-optimization.
+
+    def _reoptimize_here(self) -> bool:
+        """
+        Re-solve the published best grasp for the new wrench in the callback and publish it.
+
+        Returns False when the worker has to do it: no published plan is served (none yet,
+        parameters or model changed, the last plan failed).
+        """
+        now = self.get_clock().now().nanoseconds
+        for _ in range(2):  # again if the worker published a newer plan meanwhile
+            serial = self._published_serial
+            try:
+                result = self._planner.reoptimize_last(now, serial)
+            except Exception:  # noqa: B902 - a bug must not silence the node: the worker
+                self.get_logger().error(f're-optimization raised: {traceback.format_exc()}',
+                                        throttle_duration_sec=5.0)
+                return False
+            if result is None:
+                return False
+            if result.status is not PlanStatus.PLANNED:
+                self._account(result)
+                return True
+            with self._publish_lock:
+                if result.plan_serial == self._published_serial:
+                    self._account(self._publish(result))
+                    return True
+        return False
+
     # The worker thread: plan, then publish.
 
     def _run_job(self, kind: PlanKind) -> PlanResult:
@@ -587,6 +630,10 @@ class GraspPlannerNode(Node):
                                 reason='internal_error')
         if result.status is PlanStatus.PLANNED:
             result = self._publish(result)
+        return self._account(result)
+
+    def _account(self, result: PlanResult) -> PlanResult:
+        """Count and log a result that is not PLANNED; keep it as the last result."""
         if result.status in FAULTS:
             self.problems.count(result.reason)
             self.get_logger().error(f'no new contact wrenches: {result.message}',
@@ -618,6 +665,7 @@ class GraspPlannerNode(Node):
                 self._publish_one(publisher, message)
             self._command_stamp_ns = result.stamp_ns if result.has_contact_wrenches else None
             self._command_state = 'active' if result.has_contact_wrenches else 'none'
+            self._published_serial = result.plan_serial
         return result
 
     def _messages(self, result: PlanResult) -> list[tuple[Any, Any]]:
@@ -631,23 +679,24 @@ class GraspPlannerNode(Node):
         else:
             wrenches = np.zeros((0, 6))
         wrench_msg = msg_adapters.contact_wrenches_to_multiarray(wrenches)
+        if result.kind is PlanKind.REOPTIMIZE:
+            # A new external wrench renews the controller's targets only: rebuilding the
+            # MarkerArray of every ranked grasp takes milliseconds, too long for a wrench
+            # stream; the markers' force arrows stay those of the plan.
+            return [(self._wrenches_pub, wrench_msg)]
         markers = msg_adapters.grasp_markers(
             grasps, header, object_transform=pose,
             contact_forces=(None if not result.has_contact_wrenches else wrenches[:, :3]))
-        messages: list[tuple[Any, Any]] = []
-        if result.kind is PlanKind.PLAN:
-            frames = [(g.frame_rotation, g.frame_origin) for g in result.grasps]
-            messages += [
-                (self._ranked_pub,
-                 msg_adapters.ranked_grasps_to_pose_array(grasps, frames, header, pose)),
-                (self._contacts_pub,
-                 msg_adapters.grasp_contacts_to_pose_array(grasps, header, pose)),
-                (self._scores_pub,
-                 msg_adapters.scores_to_multiarray(grasps, result.max_contact_forces(),
-                                                   result.score_extra_columns())),
-            ]
-        messages += [(self._markers_pub, markers), (self._wrenches_pub, wrench_msg)]
-        return messages
+        frames = [(g.frame_rotation, g.frame_origin) for g in result.grasps]
+        return [
+            (self._ranked_pub,
+             msg_adapters.ranked_grasps_to_pose_array(grasps, frames, header, pose)),
+            (self._contacts_pub, msg_adapters.grasp_contacts_to_pose_array(grasps, header, pose)),
+            (self._scores_pub,
+             msg_adapters.scores_to_multiarray(grasps, result.max_contact_forces(),
+                                               result.score_extra_columns())),
+            (self._markers_pub, markers), (self._wrenches_pub, wrench_msg),
+        ]
 
     def _withdraw(self, reason: str) -> None:
         """
@@ -760,9 +809,15 @@ def _reason(error: BaseException) -> str:
 
 
 def spin(node: Node) -> None:
-    """Spin a node on a 4-thread MultiThreadedExecutor until shut down, then destroy it."""
+    """
+    Spin a node on a GraspPlannerExecutor until shut down, then destroy it.
+
+    The node's inputs and timers run on the spinning thread, its services and parameter
+    callbacks on 4 pool threads (grasp_planner/executor.py says why not rclpy's
+    MultiThreadedExecutor).
+    """
     try:
-        executor = MultiThreadedExecutor(num_threads=4)
+        executor = GraspPlannerExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -773,7 +828,13 @@ def spin(node: Node) -> None:
 
 
 def run_node(make_node: Callable[[], Node], args: Optional[list[str]] = None) -> None:
-    """Initialize rclpy with args, build the node, spin it until shut down, clean up."""
+    """
+    Initialize rclpy with args, build the node, spin it until shut down, clean up.
+
+    The process's thread switch interval is set to :data:`SWITCH_INTERVAL`: a wrench callback
+    then waits at most that long for the interpreter while the worker searches.
+    """
+    sys.setswitchinterval(SWITCH_INTERVAL)
     rclpy.init(args=args)
     try:
         node = make_node()

@@ -13,6 +13,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from grasp_planner.core import Contact
+from grasp_planner.executor import GraspPlannerExecutor
 from grasp_planner.node import GraspPlannerNode, INPUT_QOS, LATCHED_QOS
 from grasp_planner.parameters import InvalidParameterError, PARAMETER_NAMES
 from grasp_planner.planner import STANDARD_GRAVITY
@@ -20,7 +21,6 @@ import msg_adapters
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import PointCloud2, PointField
@@ -67,14 +67,18 @@ def wait_until(condition, timeout=WAIT):
 
 
 class Harness:
-    """A grasp_planner node and a peer node on one executor, in a Context of their own."""
+    """
+    A grasp_planner node and a peer node on one executor, in a Context of their own.
+
+    The executor is the node's own (``grasp_planner.node.spin`` uses it).
+    """
 
     def __init__(self, overrides=None, args=None, **node_kwargs):
         # Generous input ages: a loaded test machine must not make inputs stale.
         overrides = {'max_input_age': 60.0, **(overrides or {})}
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=args)
-        self.executor = MultiThreadedExecutor(num_threads=3, context=self.context)
+        self.executor = GraspPlannerExecutor(num_threads=3, context=self.context)
         self.node = GraspPlannerNode(
             context=self.context,
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
@@ -363,6 +367,67 @@ def test_external_wrench_reoptimizes_the_contact_wrenches(harness):
     print(f'external_wrench -> contact_wrenches: {1000 * (time.perf_counter() - start):.1f} ms')
     np.testing.assert_allclose(wrenches[:, :3].sum(axis=0), [0.0, 0.0, 2.0], atol=1e-6)
     assert h.count('ranked_grasps') == ranked_seen  # re-optimized, not re-ranked
+
+
+def test_a_wrench_is_answered_in_its_callback_with_the_contact_wrenches_only(harness):
+    h = harness()
+    h.publish_pose()
+    h.publish_candidates(tripod_contacts())
+    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.wait_for('markers')
+    h.settle()
+    jobs = h.node._worker.stats()['jobs']
+    counts = {name: h.count(name) for name in OUTPUTS}
+    for index in range(5):
+        push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
+        push.wrench.force.z = -1.0 - index
+        h.wrench_pub.publish(push)
+        wrenches = wrenches_of(h.wait_for('contact_wrenches', after=counts['contact_wrenches']
+                                          + index))
+        np.testing.assert_allclose(wrenches[:, 2].sum(), 1.0 + index, atol=1e-6)
+    time.sleep(0.2)
+    assert h.count('contact_wrenches') == counts['contact_wrenches'] + 5
+    for name in ('ranked_grasps', 'grasp_contacts', 'grasp_scores', 'markers'):
+        assert h.count(name) == counts[name], name
+    assert h.node._worker.stats()['jobs'] == jobs  # no job for the planning worker
+
+
+def test_wrenches_are_answered_for_the_published_grasp_while_a_plan_runs(harness):
+    h = harness()
+    h.publish_pose()
+    h.publish_candidates(tripod_contacts())
+    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.settle()
+    planner = h.node.planner
+    plan, entered, release = planner.plan, threading.Event(), threading.Event()
+
+    def slow_plan(now_ns):
+        entered.set()
+        assert release.wait(WAIT)
+        return plan(now_ns)
+    planner.plan = slow_plan
+    ranked_seen = h.count('ranked_grasps')
+    seen = h.count('contact_wrenches')
+    try:
+        # New candidates: the worker plans them (held until released).
+        h.publish_candidates(tripod_contacts(radius=0.06))
+        assert entered.wait(WAIT)
+        push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
+        push.wrench.force.z = -3.0
+        h.wrench_pub.publish(push)
+        wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
+        np.testing.assert_allclose(wrenches[:, 2].sum(), 3.0, atol=1e-6)
+        assert not h.node.planning_idle and h.count('ranked_grasps') == ranked_seen
+    finally:
+        release.set()
+    # The new plan lands, for the new candidates and the latest wrench.
+    ranked = h.wait_for('ranked_grasps', after=ranked_seen)
+    h.settle()
+    contacts = h.wait_for('grasp_contacts', predicate=lambda m: m.header == ranked.header)
+    radii = [np.hypot(p.position.x, p.position.y) for p in contacts.poses]
+    np.testing.assert_allclose(radii, 0.06, atol=1e-9)
+    wrenches = wrenches_of(h.wait_for('contact_wrenches'))
+    np.testing.assert_allclose(wrenches[:, 2].sum(), 3.0, atol=1e-6)
 
 
 def test_rejected_inputs_are_counted_in_diagnostics(harness):
