@@ -1,51 +1,56 @@
 """
-Benchmark of the grasp_planner node in-process with real rclpy (issue 6, target 3).
+Benchmark of the grasp_planner node as deployed (issue 6, target 3).
 
-The node runs in a Context of its own on a MultiThreadedExecutor, with a peer node that
-publishes its inputs and receives its outputs on another executor thread, as a controller
-would. Two measurements:
+The node runs as its console script does, in a process of its own (``python -m
+grasp_planner.node --ros-args -p ...``, on the executor of ``grasp_planner.node.spin``); this
+process is the peer, a controller and a perception stand-in on a SingleThreadedExecutor, in a
+DDS domain of their own with localhost-only discovery. Three measurements:
 
 - ``~/external_wrench`` streamed at 200 Hz for a few seconds after one plan: every wrench
   carries a sequence number in its force x component (1 mN per message), which the target
   wrenches on ``~/contact_wrenches`` give back (their forces sum to minus the external force),
   so each output is matched to its input exactly. Latency is from the publish call to the
-  arrival of the matched output at the peer: the node's receipt-to-publish time plus two DDS
-  hops. Queue growth shows as outputs that lag further and further behind; the table gives
-  the latency of the first and the last second, and the planning worker's counts of requests,
-  jobs and superseded (coalesced) requests.
-- ``~/contact_candidates`` at 10 Hz with N = 40 candidates and fingers = 3: the node's time
-  per plan (its planning job: ranking, force optimization, message building and publishing,
-  timed around the worker's job) and the end-to-end time (publish to the arrival of
-  ``~/ranked_grasps``), against ``rank_grasps`` called directly on the same candidates with
-  the node's arguments, timed in the same process between the plans.
+  arrival of the matched output here: the node's receipt-to-publish time plus two DDS hops.
+  Queue growth would show as outputs lagging further behind: the table gives the p50 of the
+  first and of the last second. The node's ``~/status`` gives how many wrenches it received
+  and how many jobs its planning worker ran.
+- The same stream while candidate sets arrive at 10 Hz, so that the worker searches all the
+  time (not part of the target: it shows what the search thread costs the wrench callback).
+- ``~/contact_candidates`` at 10 Hz with N = 40 candidates and fingers = 3: the node's
+  planning time (``~/status`` ``last_planning_time_s``: ranking and force optimization) and
+  the end-to-end time (publish to the arrival of ``~/ranked_grasps``: conversion, planning,
+  messages, two DDS hops), against ``rank_grasps`` called here on the same candidates with the
+  node's arguments while the node is idle.
 
 Run it through ``make bench`` (bench/run.py) or alone: ``python -m bench.bench_node``.
 """
 
 from __future__ import annotations
 
-import functools
+import json
 import math
 import os
+from pathlib import Path
 import statistics
+import subprocess
+import sys
+import tempfile
 import threading
 import time
-from typing import Any
+from typing import Any, Optional
 
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
-from grasp_planner import planner as planner_module
-from grasp_planner.core import Contact, ForceOptimizer, Grasp, rank_grasps
-from grasp_planner.node import GraspPlannerNode, INPUT_QOS
+from grasp_planner.core import Contact, rank_grasps
+from grasp_planner.node import INPUT_QOS
 from grasp_planner.parameters import GraspPlannerParameters
-from grasp_planner.planner import automatic_torque_scale, contacts_with_parameters, PlanKind
+from grasp_planner.planner import automatic_torque_scale, contacts_with_parameters
 import msg_adapters
-from msg_adapters import Transform
 import numpy as np
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.parameter import Parameter
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
 
 WRENCH_RATE = 200.0
 CANDIDATE_RATE = 10.0
@@ -60,8 +65,11 @@ TARGET_P99 = 0.010
 TARGET_OVERHEAD = 0.20
 #: The benchmark's DDS domain (make test uses 1 to 100).
 DOMAIN_ID = 101 + os.getpid() % 100
+#: The node's parameters: 3 fingers, a 0.5 kg object, inputs that do not age during the run.
+NODE_PARAMETERS = {'fingers': FINGERS, 'object_mass': MASS, 'max_input_age': 60.0,
+                   'planning_timeout': 30.0}
 #: Deep enough to keep every output the node publishes (its publishers keep the last one).
-COLLECT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+COLLECT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -101,52 +109,84 @@ def percentile(values: list[float], fraction: float) -> float:
     return ordered[min(len(ordered) - 1, max(0, math.ceil(fraction * len(ordered)) - 1))]
 
 
-class NodeHarness:
+def wait_until(condition: Any, timeout: float = 30.0, poll: float = 0.002) -> Any:
+    """Poll condition until it is true or timeout [s] passes; return its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(poll)
+    return condition()
+
+
+def sleep_until(deadline: float) -> None:
+    """Sleep until perf_counter reaches deadline."""
+    remaining = deadline - time.perf_counter()
+    if remaining > 0.0:
+        time.sleep(remaining)
+
+
+class NodeProcess:
     """
-    A grasp_planner node and a peer node, each on an executor thread, in a Context of their own.
+    The grasp_planner node in a process of its own, as ``ros2 run`` would start it.
 
     Parameters
     ----------
-    overrides : dict
-        Parameter overrides of the node.
+    parameters : dict
+        ``-p name:=value`` arguments.
+    log : Path
+        File for the node's output.
 
     """
 
-    def __init__(self, overrides: dict[str, Any]) -> None:
+    def __init__(self, parameters: dict[str, Any], log: Path) -> None:
+        arguments = [sys.executable, '-m', 'grasp_planner.node', '--ros-args']
+        for name, value in parameters.items():
+            arguments += ['-p', f'{name}:={value}']
+        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        self._log = open(log, 'wb')  # noqa: SIM115 - closed in stop()
+        self.process = subprocess.Popen(arguments, env=env, stdout=self._log,
+                                        stderr=subprocess.STDOUT)
+
+    def stop(self) -> None:
+        """Stop the node with SIGINT (a clean shutdown), killing it if it hangs."""
+        if self.process.poll() is None:
+            self.process.send_signal(2)
+            try:
+                self.process.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+
+
+class Peer:
+    """A controller and perception stand-in: publishes the node's inputs, collects outputs."""
+
+    def __init__(self) -> None:
         self.context = rclpy.Context()
-        # A DDS domain of its own: other ROS processes on the machine (tests, demos) publish
-        # on the same topic names.
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
-        self.node = GraspPlannerNode(
-            context=self.context,
-            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
-        self.peer = rclpy.create_node('bench_peer', context=self.context)
+        self.node = rclpy.create_node('bench_peer', context=self.context)
         self.lock = threading.Lock()
         self.wrenches: list[tuple[float, Any]] = []
         self.ranked: list[tuple[float, Any]] = []
-        self.peer.create_subscription(Float64MultiArray, '/grasp_planner/contact_wrenches',
+        self.node.create_subscription(Float64MultiArray, '/grasp_planner/contact_wrenches',
                                       self._collect(self.wrenches), COLLECT_QOS)
-        self.peer.create_subscription(PoseArray, '/grasp_planner/ranked_grasps',
+        self.node.create_subscription(PoseArray, '/grasp_planner/ranked_grasps',
                                       self._collect(self.ranked), COLLECT_QOS)
-        self.pose_pub = self.peer.create_publisher(PoseStamped, '/grasp_planner/object_pose',
+        self.pose_pub = self.node.create_publisher(PoseStamped, '/grasp_planner/object_pose',
                                                    INPUT_QOS)
-        self.candidates_pub = self.peer.create_publisher(
+        self.candidates_pub = self.node.create_publisher(
             PoseArray, '/grasp_planner/contact_candidates', 10)
-        self.wrench_pub = self.peer.create_publisher(
+        self.wrench_pub = self.node.create_publisher(
             WrenchStamped, '/grasp_planner/external_wrench', 10)
-        # The node on an executor of its own, as in a process of its own; the peer on another.
-        self.node_executor = MultiThreadedExecutor(num_threads=3, context=self.context)
-        self.node_executor.add_node(self.node)
-        self.peer_executor = MultiThreadedExecutor(num_threads=2, context=self.context)
-        self.peer_executor.add_node(self.peer)
-        self.threads = [threading.Thread(target=e.spin, daemon=True)
-                        for e in (self.node_executor, self.peer_executor)]
-        for thread in self.threads:
-            thread.start()
-        self.job_times: list[float] = []
-        self._wrap_jobs()
-        for publisher in (self.pose_pub, self.candidates_pub, self.wrench_pub):
-            wait_until(lambda p=publisher: p.get_subscription_count() > 0)
+        self.status_client = self.node.create_client(Trigger, '/grasp_planner/status')
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
 
     def _collect(self, store: list[tuple[float, Any]]) -> Any:
         def collect(msg: Any) -> None:
@@ -155,65 +195,28 @@ class NodeHarness:
                 store.append((now, msg))
         return collect
 
-    def _wrap_jobs(self) -> None:
-        # Times the worker's job (plan or re-optimization, then building and publishing the
-        # messages), without editing the node: the worker calls this attribute.
-        worker = self.node._worker
-        job = worker._job
+    def connect(self, timeout: float = 120.0) -> None:
+        """Wait for the node's status service and for its input subscriptions."""
+        if not self.status_client.wait_for_service(timeout_sec=timeout):
+            raise RuntimeError(f'the node did not start within {timeout:g} s')
+        for publisher in (self.pose_pub, self.candidates_pub, self.wrench_pub):
+            if not wait_until(lambda p=publisher: p.get_subscription_count() > 0, timeout):
+                raise RuntimeError(f'the node does not subscribe to {publisher.topic_name}')
 
-        def timed(kind: Any) -> Any:
-            start = time.perf_counter()
-            result = job(kind)
-            self.job_times.append(time.perf_counter() - start)
-            return result
-        worker._job = timed
+    def status(self) -> dict[str, Any]:
+        """Return the node's ``~/status`` reply."""
+        future = self.status_client.call_async(Trigger.Request())
+        if not wait_until(future.done, 10.0, 0.0005):
+            raise RuntimeError('no ~/status reply within 10 s')
+        return json.loads(future.result().message)
 
-    def publish_wrenches_only_on_reoptimization(self) -> None:
-        """
-        Apply the proposed node change in this process: re-optimizations publish only wrenches.
-
-        The node builds and publishes ``~/markers`` (a MarkerArray of every ranked grasp) on
-        every re-optimization; this replaces its message list, for REOPTIMIZE results only,
-        with the ``~/contact_wrenches`` message built as the node builds it. It measures what
-        the change would give; the node itself is not edited.
-        """
-        node = self.node
-        messages = node._messages
-
-        def wrenches_only(result: Any) -> list[tuple[Any, Any]]:
-            if result.kind is not PlanKind.REOPTIMIZE or not result.has_contact_wrenches:
-                return messages(result)
-            pose = Transform(result.object_pose.rotation, result.object_pose.translation)
-            wrenches = msg_adapters.force_solution_to_wrenches(
-                result.grasps[0].force, result.grasps[0].ranked, pose)
-            return [(node._wrenches_pub, msg_adapters.contact_wrenches_to_multiarray(wrenches))]
-        node._messages = wrenches_only
-
-    def reoptimize_in_the_callback(self) -> None:
-        """
-        Apply the second proposed change here: the wrench callback re-optimizes inline.
-
-        Instead of a request to the planning worker (a thread hand-off), a REOPTIMIZE runs in
-        the subscription callback when the worker is idle, under a lock so that two callbacks
-        do not solve at once; while the worker plans, the request goes to it as before.
-        """
-        node = self.node
-        request = node._request
-        lock = threading.Lock()
-
-        def inline(kind: Any) -> None:
-            if kind is PlanKind.REOPTIMIZE and node.planning_idle and lock.acquire(False):
-                try:
-                    node._run_job(kind)
-                finally:
-                    lock.release()
-                return
-            request(kind)
-        node._request = inline
+    def idle(self) -> bool:
+        """Return True when the node's planning worker neither runs nor waits for a job."""
+        return not self.status()['busy']
 
     def stamp(self) -> Any:
-        """Return the peer clock's now as a message stamp."""
-        return self.peer.get_clock().now().to_msg()
+        """Return this node's clock as a message stamp."""
+        return self.node.get_clock().now().to_msg()
 
     def publish_pose(self) -> None:
         """Publish the identity pose of the object in the world frame."""
@@ -240,51 +243,40 @@ class NodeHarness:
         return sent
 
     def close(self) -> None:
-        """Shut the executors, nodes and context down."""
-        for executor in (self.node_executor, self.peer_executor):
-            executor.shutdown(timeout_sec=5.0)
+        """Shut the executor, the node and the context down."""
+        self.executor.shutdown(timeout_sec=5.0)
         self.node.destroy_node()
-        self.peer.destroy_node()
         rclpy.shutdown(context=self.context)
-        for thread in self.threads:
-            thread.join(5.0)
+        self.thread.join(5.0)
 
 
-def wait_until(condition: Any, timeout: float = 30.0) -> Any:
-    """Poll condition until it is true or timeout [s] passes; return its last value."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.002)
-    return condition()
+def stream_wrenches(peer: Peer, duration: float,
+                    candidates: Optional[list[Contact]] = None) -> dict[str, Any]:
+    """
+    Stream external wrenches at WRENCH_RATE; return the latency and rate figures.
 
-
-def sleep_until(deadline: float) -> None:
-    """Sleep until perf_counter reaches deadline."""
-    remaining = deadline - time.perf_counter()
-    if remaining > 0.0:
-        time.sleep(remaining)
-
-
-def stream_wrenches(h: NodeHarness, duration: float) -> dict[str, Any]:
-    """Stream external wrenches at WRENCH_RATE; return the latency and rate figures."""
-    with h.lock:
-        seen = len(h.wrenches)
-    stats_before = h.node._worker.stats()
+    With ``candidates``, the candidate set is published again at CANDIDATE_RATE meanwhile, so
+    that the node plans during the stream.
+    """
+    with peer.lock:
+        seen = len(peer.wrenches)
+    before = peer.status()
     sent: list[float] = []
     start = time.perf_counter()
     period = 1.0 / WRENCH_RATE
+    next_candidates = start
     while len(sent) < int(duration * WRENCH_RATE):
         sleep_until(start + len(sent) * period)
-        sent.append(h.publish_wrench(len(sent), time.perf_counter() - start))
+        sent.append(peer.publish_wrench(len(sent), time.perf_counter() - start))
+        if candidates is not None and time.perf_counter() >= next_candidates:
+            peer.publish_candidates(candidates)
+            next_candidates += 1.0 / CANDIDATE_RATE
     end = time.perf_counter()
-    wait_until(lambda: h.node.planning_idle, 10.0)
-    time.sleep(0.2)
-    stats_after = h.node._worker.stats()
-    with h.lock:
-        outputs = h.wrenches[seen:]
+    wait_until(peer.idle, 30.0, 0.01)
+    time.sleep(0.3)
+    after = peer.status()
+    with peer.lock:
+        outputs = peer.wrenches[seen:]
     latencies: dict[int, float] = {}
     for received, msg in outputs:
         rows = msg_adapters.multiarray_to_contact_wrenches(msg)
@@ -296,26 +288,30 @@ def stream_wrenches(h: NodeHarness, duration: float) -> dict[str, Any]:
     values = list(latencies.values())
     first = [latencies[i] for i in latencies if sent[i] - start < 1.0]
     last = [latencies[i] for i in latencies if sent[i] - start >= duration - 1.0]
+
+    def grown(key: str, inner: Optional[str] = None) -> int:
+        if inner is None:
+            return after[key] - before[key]
+        return after[key][inner] - before[key][inner]
     return {
         'sent': len(sent), 'input_rate': len(sent) / (end - start),
+        'received': grown('received', 'external_wrench'),
         'outputs': len(latencies), 'output_rate': len(latencies) / (end - start),
         'p50': percentile(values, 0.5), 'p99': percentile(values, 0.99),
         'max': max(values) if values else math.nan,
         'first_p50': percentile(first, 0.5), 'last_p50': percentile(last, 0.5),
-        'requests': stats_after['requests'] - stats_before['requests'],
-        'jobs': stats_after['jobs'] - stats_before['jobs'],
-        'superseded': stats_after.get('superseded', 0) - stats_before.get('superseded', 0),
+        'jobs': grown('planning', 'jobs'),
     }
 
 
-def stream_candidates(h: NodeHarness, contacts: list[Contact], count: int) -> dict[str, Any]:
+def stream_candidates(peer: Peer, contacts: list[Contact], count: int) -> dict[str, Any]:
     """
-    Publish candidate sets at CANDIDATE_RATE, timing rank_grasps directly in between.
+    Publish candidate sets at CANDIDATE_RATE, timing rank_grasps here in between.
 
     A set is published on its tick of the 10 Hz clock, or once the previous one is planned and
     the core search has been timed, whichever is later.
     """
-    params = h.node.params
+    params = GraspPlannerParameters(fingers=FINGERS)
     core_contacts = contacts_with_parameters(contacts, params)
     center = np.zeros(3)
     scale = automatic_torque_scale(core_contacts, center)
@@ -326,31 +322,30 @@ def stream_candidates(h: NodeHarness, contacts: list[Contact], count: int) -> di
                            metric=params.quality_metric, max_grasps=params.max_grasps)
 
     core_search()
-    with h.lock:
-        seen = len(h.ranked)
-    jobs_seen = len(h.job_times)
+    with peer.lock:
+        seen = len(peer.ranked)
     sent: list[float] = []
     direct: list[float] = []
+    planning: list[float] = []
     period = 1.0 / CANDIDATE_RATE
     start = time.perf_counter()
     for index in range(count):
         sleep_until(start + index * period)
-        sent.append(h.publish_candidates(contacts))
-        wait_until(lambda: len(h.ranked) > seen + index, 5.0)
-        wait_until(lambda: h.node.planning_idle, 5.0)
-        # The core search alone, in the same process while the node is idle.
+        sent.append(peer.publish_candidates(contacts))
+        wait_until(lambda: len(peer.ranked) > seen + index, 10.0)
+        wait_until(peer.idle, 10.0, 0.005)
+        planning.append(peer.status()['last_planning_time_s'])
+        # The core search alone, here, while the node is idle.
         begin = time.perf_counter()
         grasps = core_search()
         direct.append(time.perf_counter() - begin)
-    with h.lock:
-        ranked = h.ranked[seen:]
+    with peer.lock:
+        ranked = peer.ranked[seen:]
     end_to_end = [received - s for (received, _), s in zip(ranked, sent)]
-    jobs = h.job_times[jobs_seen:]
     return {
         'plans': count, 'outputs': len(ranked), 'grasps': len(grasps),
-        'direct': statistics.median(direct), 'job': statistics.median(jobs) if jobs else math.nan,
+        'direct': statistics.median(direct), 'planning': statistics.median(planning),
         'end_to_end': statistics.median(end_to_end) if end_to_end else math.nan,
-        'jobs': len(jobs),
     }
 
 
@@ -371,12 +366,8 @@ def run(quick: bool = False) -> str:
     """
     wrench_seconds = 1.5 if quick else 5.0
     candidate_sets = 3 if quick else 10
-    # The force optimizer's compiled kernel, loaded before the node needs it.
-    ForceOptimizer(Grasp(sphere_candidates(3)), solver='interior_point')
     contacts = sphere_candidates(CANDIDATES)
-    overrides = {'fingers': FINGERS, 'object_mass': MASS, 'max_input_age': 60.0,
-                 'planning_timeout': 30.0}
-    # The core search alone, before any node thread exists (the node's default parameters).
+    # The core search alone, before the node starts.
     alone_contacts = contacts_with_parameters(contacts, GraspPlannerParameters(fingers=FINGERS))
     alone = []
     for _ in range(2 if quick else 3):
@@ -384,117 +375,99 @@ def run(quick: bool = False) -> str:
         rank_grasps(alone_contacts, fingers=FINGERS, center_of_mass=np.zeros(3),
                     torque_scale=automatic_torque_scale(alone_contacts, np.zeros(3)))
         alone.append(time.perf_counter() - begin)
-    runs: dict[str, Any] = {}
-    solver = 'none'
-    # A fresh node for each measurement, so that none inherits another's backlog.
-    names = ('candidates', 'as committed', 'interior point', 'wrenches only',
-             'wrenches only, inline')
-    committed = planner_module.ForceOptimizer
-    for name in names:
-        if name not in ('candidates', 'as committed'):
-            # The proposed planner change: ForceOptimizer(..., solver='interior_point').
-            planner_module.ForceOptimizer = functools.partial(committed, solver='interior_point')
-        h = NodeHarness(overrides)
+    with tempfile.TemporaryDirectory(prefix='bench_node_') as scratch:
+        node = NodeProcess(NODE_PARAMETERS, Path(scratch) / 'node.log')
+        peer = Peer()
         try:
-            h.publish_pose()
-            time.sleep(0.1)
-            h.publish_candidates(contacts)
-            wait_until(lambda: h.wrenches and len(h.wrenches[-1][1].data) > 0)
-            wait_until(lambda: h.node.planning_idle)
-            result = h.node.last_result
-            if result is not None and result.grasps:
-                solver = result.grasps[0].force.solver
+            peer.connect()
+            # The pose is best effort: published until the node has it.
+            while not wait_until(lambda: peer.status()['received']['object_pose'] > 0, 0.5,
+                                 0.05):
+                peer.publish_pose()
+            peer.publish_candidates(contacts)
+            if not wait_until(lambda: peer.wrenches and len(peer.wrenches[-1][1].data) > 0,
+                              60.0):
+                raise RuntimeError('the node published no contact wrenches')
+            wait_until(peer.idle, 30.0, 0.01)
             time.sleep(0.5)
-            if name == 'candidates':
-                runs[name] = stream_candidates(h, contacts, candidate_sets)
-                continue
-            if name.startswith('wrenches only'):
-                h.publish_wrenches_only_on_reoptimization()
-            if name.endswith('inline'):
-                h.reoptimize_in_the_callback()
-            runs[name] = stream_wrenches(h, wrench_seconds)
-            runs[name]['solver'] = solver
+            alone_wrench = stream_wrenches(peer, wrench_seconds)
+            planning_wrench = stream_wrenches(peer, wrench_seconds, contacts)
+            search = stream_candidates(peer, contacts, candidate_sets)
         finally:
-            h.close()
-            planner_module.ForceOptimizer = committed
-    search = runs['candidates']
-    as_is = runs['as committed']
-    proposed = runs['wrenches only, inline']
-    overhead = search['job'] / search['direct'] - 1.0
+            peer.close()
+            node.stop()
+            log = (Path(scratch) / 'node.log').read_text(errors='replace')
+    ms = 1e3
+    planning_overhead = search['planning'] / search['direct'] - 1.0
     end_overhead = search['end_to_end'] / search['direct'] - 1.0
 
     def met(wrench: dict[str, Any]) -> bool:
         return bool(wrench['p99'] < TARGET_P99 and wrench['outputs'] >= 0.99 * wrench['sent'])
 
     def row(name: str, wrench: dict[str, Any]) -> str:
-        return (f'| {name} | {wrench["solver"]} | {wrench["sent"]} | '
-                f'{wrench["input_rate"]:.1f} | '
-                f'{wrench["outputs"]} | {wrench["output_rate"]:.1f} | '
+        return (f'| {name} | {wrench["sent"]} | {wrench["input_rate"]:.1f} | '
+                f'{wrench["received"]} | {wrench["outputs"]} | {wrench["output_rate"]:.1f} | '
                 f'{wrench["p50"] * ms:.2f} | {wrench["p99"] * ms:.2f} | '
                 f'{wrench["max"] * ms:.2f} | {wrench["first_p50"] * ms:.2f} / '
-                f'{wrench["last_p50"] * ms:.2f} | {wrench["requests"]} / {wrench["jobs"]} / '
-                f'{wrench["superseded"]} |')
+                f'{wrench["last_p50"] * ms:.2f} | {wrench["jobs"]} |')
 
-    ms = 1e3
-    verdict = ('met' if met(as_is) and overhead < TARGET_OVERHEAD else 'NOT met')
-    proposed_verdict = 'met' if met(proposed) else 'NOT met'
+    verdict = ('met' if met(alone_wrench) and end_overhead < TARGET_OVERHEAD else 'NOT met')
+    errors = [line for line in log.splitlines() if '[ERROR]' in line or 'Traceback' in line]
     return '\n'.join([
         '## Node: streamed external wrenches and candidates',
         '',
-        'A `GraspPlannerNode` in its own Context on a MultiThreadedExecutor (3 threads), a peer '
-        'node publishing its inputs and receiving its outputs on another executor thread, in '
-        f'one process. {CANDIDATES} candidates on a 5 cm sphere, fingers = {FINGERS}, object '
-        f"mass {MASS} kg; the best grasp's contact wrenches come from `ForceOptimizer` (last "
-        f"answered by '{solver}').",
+        'The node as `grasp_planner_node` runs it, in a process of its own (`python -m '
+        'grasp_planner.node --ros-args '
+        + ' '.join(f'-p {k}:={v}' for k, v in NODE_PARAMETERS.items())
+        + '`), and a peer process (this one, a SingleThreadedExecutor) publishing its inputs and '
+        f'receiving its outputs, on localhost. {CANDIDATES} candidates on a 5 cm sphere, '
+        f'fingers = {FINGERS}, object mass {MASS} kg.',
         '',
         f'### `~/external_wrench` at {WRENCH_RATE:.0f} Hz for {wrench_seconds:g} s',
         '',
-        'Latency: publish to the arrival of the matched `~/contact_wrenches` (each wrench '
-        'carries its sequence number). Worker: requests made by the wrench callback, jobs '
-        'run, requests superseded by a newer one while waiting (the one-slot mailbox).',
+        'Latency: publish to the arrival of the matched `~/contact_wrenches` here (each wrench '
+        'carries its sequence number), so two DDS hops included. Received: wrench callbacks '
+        'the node ran (its `~/status`). Worker jobs: re-optimizations handed to the planning '
+        'thread, and plans; the wrench callback re-solves the published best grasp itself.',
         '',
-        'The rows after the first apply, in the benchmark process only, the changes proposed '
-        "for target 3, one after the other: (1) the planner's optimizers use the interior "
-        "point method (`ForceOptimizer(..., solver='interior_point')`; committed, they use "
-        'Clarabel); (2) a re-optimization publishes `~/contact_wrenches` alone, without '
-        'rebuilding and publishing the `~/markers` MarkerArray of all ranked grasps; (3) the '
-        'wrench callback re-optimizes inline while the worker is idle instead of handing the '
-        'job to the worker thread. A fresh node for each row.',
-        '',
-        '| node | forces by | sent | input rate [Hz] | matched outputs | output rate [Hz] | '
-        'p50 [ms] | p99 [ms] | max [ms] | p50 first / last second [ms] | worker requests / '
-        'jobs / superseded |',
+        '| stream | sent | input rate [Hz] | received by the node | matched outputs | '
+        'output rate [Hz] | p50 [ms] | p99 [ms] | max [ms] | p50 first / last second [ms] | '
+        'worker jobs |',
         '|---|---|---|---|---|---|---|---|---|---|---|',
-        row('as committed', as_is),
-        row('1: interior point', runs['interior point']),
-        row('1 + 2: and wrenches only on re-optimization', runs['wrenches only']),
-        row('1 + 2 + 3: and re-optimized in the callback', proposed),
+        row('wrenches, after one plan', alone_wrench),
+        row(f'wrenches, candidates at {CANDIDATE_RATE:.0f} Hz meanwhile (node planning)',
+            planning_wrench),
+        '',
+        'The second row is not part of the target: the planning worker searches throughout, '
+        "a Python thread that competes with the wrench callback for the interpreter's lock, "
+        'and each finished plan publishes every output.',
         '',
         f'### `~/contact_candidates` at {CANDIDATE_RATE:.0f} Hz (N = {CANDIDATES}, fingers = '
         f'{FINGERS})',
         '',
         f'{candidate_sets} candidate sets, each on its 10 Hz tick or once the previous one is '
-        'planned and the core search timed, whichever is later. '
-        "Node job: the planning worker's job per candidate set (ranking, force optimization "
-        'of the ranked grasps, messages, publishing). End to end: publish to the arrival of '
-        "`~/ranked_grasps`. Core: `rank_grasps` on the same candidates with the node's "
-        'arguments, called directly between the plans. Overhead: node / core - 1.',
+        'planned and the core search timed, whichever is later. Node planning: '
+        '`last_planning_time_s` of `~/status` (ranking and the force optimization of the '
+        'ranked grasps). End to end: publish to the arrival of `~/ranked_grasps` here. Core: '
+        "`rank_grasps` on the same candidates with the node's arguments, called here while "
+        'the node is idle. Overhead: node / core - 1.',
         '',
         '| candidate sets | outputs | grasps | core alone [ms] | core between plans [ms] | '
-        'node job [ms] | overhead | end to end [ms] | overhead end to end |',
+        'node planning [ms] | overhead | end to end [ms] | overhead end to end |',
         '|---|---|---|---|---|---|---|---|---|',
         f'| {search["plans"]} | {search["outputs"]} | {search["grasps"]} | '
         f'{statistics.median(alone) * ms:.1f} | {search["direct"] * ms:.1f} | '
-        f'{search["job"] * ms:.1f} | {100 * overhead:.1f} % | '
+        f'{search["planning"] * ms:.1f} | {100 * planning_overhead:.1f} % | '
         f'{search["end_to_end"] * ms:.1f} | {100 * end_overhead:.1f} % |',
         '',
-        'Core alone: the same search before the first node starts, no other thread running. '
-        'Overheads are against the core search between the plans (the same process state).',
+        'Core alone: the search before the node starts. Overheads are against the core search '
+        'between the plans. A plan takes longer than the 10 Hz period: the node plans on the '
+        'newest set and drops the ones that arrive meanwhile (its one-slot mailbox).',
         '',
-        f'Target 3 (p99 under {TARGET_P99 * ms:.0f} ms, every wrench answered at the input '
-        f'rate, node overhead under {100 * TARGET_OVERHEAD:.0f} %): **{verdict}** for the node '
-        f'as committed; the wrench stream with the three proposed changes: '
-        f'**{proposed_verdict}**.',
+        f'Target 3 (wrenches after a plan: p99 under {TARGET_P99 * ms:.0f} ms and every wrench '
+        f'answered at the input rate; candidates: end-to-end overhead under '
+        f'{100 * TARGET_OVERHEAD:.0f} %): **{verdict}**.'
+        + (f' The node logged {len(errors)} error lines.' if errors else ''),
         '',
     ])
 
