@@ -36,12 +36,12 @@ from grasp_planner.core import (
     sample_surface_contacts,
 )
 from grasp_planner.core.mesh import DEMO_OBJECT_DENSITY, demo_object_path
+from grasp_planner.executor import GraspPlannerExecutor
 from grasp_planner.figures import plot_object_grasps, plot_wrench_hull_projections
 from grasp_planner.node import GraspPlannerNode
 import msg_adapters
 import numpy as np
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -205,7 +205,7 @@ def plan_through_node(model: ObjectModel, candidates: list[Contact],
         Parameter('planning_timeout', value=settings.timeout),
         Parameter('max_input_age', value=settings.timeout + 10.0),
     ]
-    executor = MultiThreadedExecutor(context=context)
+    executor = GraspPlannerExecutor(context=context)
     node = GraspPlannerNode(context=context, parameter_overrides=overrides)
     client = DemoClient(context=context)
     executor.add_node(node)
