@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 1501000000
-    message_count: 41
+    message_count: 39
     path: scenario.mcap
     starting_time:
       nanoseconds_since_epoch: 1700000000000000000
-  message_count: 41
+  message_count: 39
   relative_file_paths:
   - scenario.mcap
   ros_distro: rosbags
@@ -111,7 +111,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 9
+  - message_count: 7
     topic_metadata:
       name: /grasp_planner/markers
       offered_qos_profiles:
