@@ -2,6 +2,8 @@
 
 import os
 
+from hypothesis import settings
+
 # A DDS domain per run (1..100, never the default 0), so that concurrent runs and other ROS
 # graphs on the machine don't discover each other; `make test` sets one already, and a
 # ROS_DOMAIN_ID from the environment is kept. This runs before any test module imports rclpy.
@@ -9,3 +11,10 @@ if not os.environ.get('ROS_DOMAIN_ID'):
     os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
 # Jazzy's localhost-only discovery (ROS_LOCALHOST_ONLY is deprecated there).
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+# Property tests draw the same examples on every run (a hash of each test seeds them), so that
+# `make test` cannot pass or fail by the luck of the draw; HYPOTHESIS_PROFILE=explore draws new
+# ones (then a failure is kept in .hypothesis/ and replayed first).
+settings.register_profile('repeatable', derandomize=True)
+settings.register_profile('explore', derandomize=False)
+settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'repeatable'))

@@ -938,14 +938,55 @@ def test_every_solution_is_feasible_or_finite_zeros(grasp, wrench, objective, bo
     else:
         assert_zero_solution(solution, grasp, wrench, 'infeasible')
     if HAS_NUMBA:
-        fast = ForceOptimizer(grasp, objective, bound, solver='interior_point').solve(wrench)
-        assert fast.status == solution.status
-        if fast.ok:
-            assert_valid_solution(grasp, fast, wrench, bound)
+        assert_interior_point_agrees(grasp, wrench, objective, bound, solution)
+
+
+def assert_interior_point_agrees(grasp, wrench, objective, bound, solution):
+    """
+    Check the interior point answer against Clarabel's ``solution`` of the same problem.
+
+    Where they disagree on feasibility, a valid point decides: Clarabel's infeasibility
+    certificate can be wrong on badly scaled instances (see the regression test below).
+    """
+    fast = ForceOptimizer(grasp, objective, bound, solver='interior_point').solve(wrench)
+    if fast.ok:
+        assert_valid_solution(grasp, fast, wrench, bound)  # a feasible point: a certificate
+        if solution.ok:
             assert fast.objective == pytest.approx(solution.objective, rel=OPTIMUM_RTOL,
                                                    abs=OPTIMUM_ATOL)
-        else:
-            assert_zero_solution(fast, grasp, wrench, 'infeasible')
+    else:
+        assert fast.status == solution.status == SolveStatus.INFEASIBLE
+        assert_zero_solution(fast, grasp, wrench, 'infeasible')
+
+
+@needs_numba
+def test_interior_point_is_right_where_clarabel_reports_a_feasible_problem_infeasible():
+    # Found by the property test above: a torque that four nearly aligned contacts (two
+    # frictionless) hold only with forces of about 40 kN. Clarabel's min_sum_squares answer
+    # is 'infeasible' (clarabel 0.11), its min_max_force and feasibility answers are optimal.
+    contacts = [
+        Contact([0.02449309, -0.0044289, -0.04336443], [-0.27707605, -0.26543605, 0.92345686],
+                0.0, 'frictionless', tangent=[-0.07628234, 0.96412847, 0.25423867]),
+        Contact([0.04348181, -0.02222479, -0.010742], [-0.92605239, 0.35524208, 0.12739715],
+                1.0, 'hard_finger', tangent=[0.11894563, -0.04562862, 0.99185179]),
+        Contact([-0.02503357, -0.02036311, 0.03819246], [0.58011416, 0.18816851, -0.79250248],
+                1.0, 'hard_finger', tangent=[-0.11114462, 0.98213676, 0.1518363]),
+        Contact([0.04276647, 0.00567047, -0.02527597], [-0.57659674, 0.01727102, 0.81684632],
+                0.0, 'frictionless', tangent=[0.0099599, 0.99985084, -0.01410987])]
+    grasp = Grasp(contacts, center_of_mass=[0.0017891, -0.01666311, -0.00863735])
+    wrench = np.array([0.0, 0.0, 0.0, -3.0, 0.0, 0.0])
+    assert optimize_forces(grasp, wrench, 'feasibility').ok
+    assert optimize_forces(grasp, wrench, 'min_max_force').ok
+    for objective in ForceObjective:
+        fast = ForceOptimizer(grasp, objective).solve(wrench)
+        assert fast.ok and fast.solver == 'interior_point'
+        assert_valid_solution(grasp, fast, wrench)
+        assert_interior_point_agrees(grasp, wrench, objective, None,
+                                     optimize_forces(grasp, wrench, objective))
+    # Its least-squares optimum is no larger than the min-max point's sum of squares.
+    min_max = optimize_forces(grasp, wrench, 'min_max_force')
+    least = ForceOptimizer(grasp, 'min_sum_squares').solve(wrench)
+    assert least.objective <= np.sum(min_max.forces ** 2) * (1.0 + 1e-6)
 
 
 class _FakeResult:
