@@ -27,6 +27,7 @@ from typing import Any, Callable, Optional
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
                              ShutdownException, TimeoutException)
 from rclpy.task import Future
@@ -94,6 +95,12 @@ class GraspPlannerExecutor(Executor):
         except (ExternalShutdownException, ShutdownException, TimeoutException,
                 ConditionReachedException):
             return
+        except (AttributeError, InvalidHandle):
+            # shutdown() from another thread destroys the guard conditions while this thread
+            # builds its wait set (rclpy 7.1): a shutdown, not an error.
+            if getattr(self, '_is_shutdown', False):
+                return
+            raise
         if isinstance(getattr(entity, 'callback_group', None), InlineCallbackGroup):
             handler()
             handler.result()  # raises what the callback raised, as SingleThreadedExecutor

@@ -102,6 +102,7 @@ def test_an_explicit_object_mass_wins_and_topic_candidates_take_precedence(harne
                          np.zeros(3))
     h.settle()
     seen = h.count('grasp_contacts')
+    wrenches_seen = h.count('contact_wrenches')
     center = np.array(BOX_CENTER)
     tripod = [type(c)(c.position + center, c.normal, tangent=c.tangent)
               for c in tripod_contacts(radius=0.025)]
@@ -111,7 +112,8 @@ def test_an_explicit_object_mass_wins_and_topic_candidates_take_precedence(harne
     np.testing.assert_allclose(np.sort(got, axis=0),
                                np.sort([c.position for c in tripod], axis=0), atol=1e-9)
     h.settle()
-    wrench_msg = h.received['contact_wrenches'][-1]
+    # The plan's contact wrenches are published after its contacts: wait for them too.
+    wrench_msg = h.wait_for('contact_wrenches', after=wrenches_seen)
     assert_holds_the_box(h, wrench_msg, contacts, 2.0, np.eye(3), np.zeros(3))
 
 
