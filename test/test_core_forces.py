@@ -1063,6 +1063,26 @@ def test_bad_wrench_is_rejected(wrench):
         optimize_forces_linearized(grasp, wrench)
 
 
+@pytest.mark.parametrize('bad', [np.array([np.nan, 0, 0, 0, 0, 0.0]),
+                                 np.array([np.inf, -np.inf, 0, 0, 0, 0.0]),
+                                 np.array([0, 0, 0, 0, 0, -np.inf])])
+def test_non_finite_float64_wrench_arrays_are_rejected_by_the_fast_check(bad):
+    with pytest.raises(InvalidInputError, match='wrench must be finite'):
+        ForceOptimizer(tripod(0.5)).solve(bad)
+
+
+def test_huge_finite_and_big_endian_wrenches_are_accepted():
+    optimizer = ForceOptimizer(tripod(0.5))
+    # Entries whose sum overflows are still finite: the close look lets them through to the
+    # solvers (which give up on them, with finite zero forces).
+    with np.errstate(over='ignore'):
+        huge = optimizer.solve(np.array([1e308, 1e308, 0.0, 0.0, 0.0, 0.0]))
+    assert not huge.ok and np.isfinite(huge.forces).all()
+    wrench = np.array([0.0, 0.0, 4.9, 0.0, 0.0, 0.0])
+    swapped = optimizer.solve(wrench.astype('>f8'))
+    assert swapped.ok and swapped.objective == optimizer.solve(wrench).objective
+
+
 def test_planar_grasp_needs_a_planar_wrench():
     with pytest.raises(InvalidInputError, match=r'wrench must have shape \(3,\)'):
         optimize_forces(planar_pair(0.5), np.zeros(6))

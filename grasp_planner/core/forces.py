@@ -190,14 +190,23 @@ def _check_grasp(grasp: Grasp) -> Grasp:
     return grasp
 
 
+#: Native float64 (a singleton: big-endian float64 is another dtype).
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _check_wrench(wrench: ArrayLike, size: int) -> FloatArray:
-    try:
-        array = np.asarray(wrench, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise InvalidInputError(f'wrench must be a numeric vector: {error}') from error
+    if type(wrench) is np.ndarray and wrench.dtype is _FLOAT64:
+        array = wrench  # the common case, without asarray's dispatch (a repeated solve)
+    else:
+        try:
+            array = np.asarray(wrench, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise InvalidInputError(f'wrench must be a numeric vector: {error}') from error
     if array.shape != (size,):
         raise InvalidInputError(f'wrench must have shape ({size},), got {array.shape}')
-    if not np.isfinite(array).all():
+    # The sum (of Python floats: no numpy overflow warning) is finite when every entry is,
+    # unless it overflows: then look closer.
+    if not math.isfinite(sum(array.tolist())) and not np.isfinite(array).all():
         raise InvalidInputError(f'wrench must be finite, got {array.tolist()}')
     return array
 
