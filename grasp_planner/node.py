@@ -594,25 +594,24 @@ class GraspPlannerNode(Node):
         Returns False when the worker has to do it: no published plan is served (none yet,
         parameters or model changed, the last plan failed).
         """
-        now = self.get_clock().now().nanoseconds
-        for _ in range(2):  # again if the worker published a newer plan meanwhile
-            serial = self._published_serial
-            try:
-                result = self._planner.reoptimize_last(now, serial)
-            except Exception:  # noqa: B902 - a bug must not silence the node: the worker
-                self.get_logger().error(f're-optimization raised: {traceback.format_exc()}',
-                                        throttle_duration_sec=5.0)
-                return False
-            if result is None:
-                return False
-            if result.status is not PlanStatus.PLANNED:
-                self._account(result)
-                return True
-            with self._publish_lock:
-                if result.plan_serial == self._published_serial:
-                    self._account(self._publish(result))
+        try:
+            now = self.get_clock().now().nanoseconds
+            for _ in range(2):  # again if the worker published a newer plan meanwhile
+                result = self._planner.reoptimize_last(now, self._published_serial)
+                if result is None:
+                    return False
+                if result.status is not PlanStatus.PLANNED:
+                    self._account(result)
                     return True
-        return False
+                with self._publish_lock:
+                    if result.plan_serial == self._published_serial:
+                        self._account(self._publish(result))
+                        return True
+            return False
+        except Exception:  # noqa: B902 - a bug must not stop the executor: the worker retries
+            self.get_logger().error(f're-optimization raised: {traceback.format_exc()}',
+                                    throttle_duration_sec=5.0)
+            return False
 
     # The worker thread: plan, then publish.
 

@@ -523,3 +523,22 @@ def test_outward_cloud_normals_are_flipped_when_the_parameter_says_so(harness):
     cloud_pub.publish(cloud)
     from_cloud = h.wait_for('contact_wrenches', after=seen)
     np.testing.assert_allclose(wrenches_of(from_cloud), wrenches_of(from_poses), atol=1e-5)
+
+
+def test_a_failing_wrench_callback_path_falls_back_to_the_worker(harness):
+    h = harness()
+    h.publish_pose()
+    h.publish_candidates(tripod_contacts())
+    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.settle()
+
+    def broken(now_ns, plan_serial):
+        raise RuntimeError('a bug in the fast path')
+    h.node.planner.reoptimize_last = broken
+    seen = h.count('contact_wrenches')
+    push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
+    push.wrench.force.z = -2.5
+    h.wrench_pub.publish(push)
+    wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
+    np.testing.assert_allclose(wrenches[:, 2].sum(), 2.5, atol=1e-6)
+    assert h.thread.is_alive()  # the executor kept spinning
