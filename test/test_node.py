@@ -136,6 +136,20 @@ class Harness:
         """Wait until the node has planned on everything it received."""
         assert wait_until(lambda: self.node.planning_idle), 'the planner stayed busy'
 
+    def plan_tripod(self):
+        """Publish a pose and the tripod candidates; wait until they are planned."""
+        self.publish_pose()
+        self.publish_candidates(tripod_contacts())
+        self.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+        self.settle()
+
+    def push(self, force_z, torque_z=0.0):
+        """Publish a world-frame external wrench (force and torque along z)."""
+        msg = WrenchStamped(header=Header(frame_id='world', stamp=self.stamp()))
+        msg.wrench.force.z = force_z
+        msg.wrench.torque.z = torque_z
+        self.wrench_pub.publish(msg)
+
     def stamp(self):
         return self.peer.get_clock().now().to_msg()
 
@@ -352,17 +366,11 @@ def test_world_frame_cloud_candidates_give_the_same_world_wrenches(harness):
 
 def test_external_wrench_reoptimizes_the_contact_wrenches(harness):
     h = harness()
-    h.publish_pose()
-    h.publish_candidates(tripod_contacts())
-    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
-    h.settle()
+    h.plan_tripod()
     ranked_seen = h.count('ranked_grasps')
     seen = h.count('contact_wrenches')
-    push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
-    push.wrench.force.z = -2.0
-    push.wrench.torque.z = 0.01
     start = time.perf_counter()
-    h.wrench_pub.publish(push)
+    h.push(-2.0, 0.01)
     wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
     print(f'external_wrench -> contact_wrenches: {1000 * (time.perf_counter() - start):.1f} ms')
     np.testing.assert_allclose(wrenches[:, :3].sum(axis=0), [0.0, 0.0, 2.0], atol=1e-6)
@@ -371,17 +379,12 @@ def test_external_wrench_reoptimizes_the_contact_wrenches(harness):
 
 def test_a_wrench_is_answered_in_its_callback_with_the_contact_wrenches_only(harness):
     h = harness()
-    h.publish_pose()
-    h.publish_candidates(tripod_contacts())
-    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
+    h.plan_tripod()
     h.wait_for('markers')
-    h.settle()
     jobs = h.node._worker.stats()['jobs']
     counts = {name: h.count(name) for name in OUTPUTS}
     for index in range(5):
-        push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
-        push.wrench.force.z = -1.0 - index
-        h.wrench_pub.publish(push)
+        h.push(-1.0 - index)
         wrenches = wrenches_of(h.wait_for('contact_wrenches', after=counts['contact_wrenches']
                                           + index))
         np.testing.assert_allclose(wrenches[:, 2].sum(), 1.0 + index, atol=1e-6)
@@ -394,10 +397,7 @@ def test_a_wrench_is_answered_in_its_callback_with_the_contact_wrenches_only(har
 
 def test_wrenches_are_answered_for_the_published_grasp_while_a_plan_runs(harness):
     h = harness()
-    h.publish_pose()
-    h.publish_candidates(tripod_contacts())
-    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
-    h.settle()
+    h.plan_tripod()
     planner = h.node.planner
     plan, entered, release = planner.plan, threading.Event(), threading.Event()
 
@@ -412,9 +412,7 @@ def test_wrenches_are_answered_for_the_published_grasp_while_a_plan_runs(harness
         # New candidates: the worker plans them (held until released).
         h.publish_candidates(tripod_contacts(radius=0.06))
         assert entered.wait(WAIT)
-        push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
-        push.wrench.force.z = -3.0
-        h.wrench_pub.publish(push)
+        h.push(-3.0)
         wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
         np.testing.assert_allclose(wrenches[:, 2].sum(), 3.0, atol=1e-6)
         assert not h.node.planning_idle and h.count('ranked_grasps') == ranked_seen
@@ -527,18 +525,13 @@ def test_outward_cloud_normals_are_flipped_when_the_parameter_says_so(harness):
 
 def test_a_failing_wrench_callback_path_falls_back_to_the_worker(harness):
     h = harness()
-    h.publish_pose()
-    h.publish_candidates(tripod_contacts())
-    h.wait_for('contact_wrenches', predicate=lambda m: len(m.data))
-    h.settle()
+    h.plan_tripod()
 
     def broken(now_ns, plan_serial):
         raise RuntimeError('a bug in the fast path')
     h.node.planner.reoptimize_last = broken
     seen = h.count('contact_wrenches')
-    push = WrenchStamped(header=Header(frame_id='world', stamp=h.stamp()))
-    push.wrench.force.z = -2.5
-    h.wrench_pub.publish(push)
+    h.push(-2.5)
     wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
     np.testing.assert_allclose(wrenches[:, 2].sum(), 2.5, atol=1e-6)
     assert h.thread.is_alive()  # the executor kept spinning
