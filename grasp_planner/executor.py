@@ -16,6 +16,11 @@ callback goes to a thread pool, as with the MultiThreadedExecutor, but a task ha
 pool is taken out of the executor's task list until it has run, so it is never resubmitted.
 The node keeps its input subscriptions and timers in inline groups and its services,
 parameter callbacks and mesh subscription elsewhere.
+
+rclpy builds its wait set without a lock, so a callback on another thread that destroys a
+publisher or subscription (a lifecycle cleanup) can make that fail with InvalidHandle, which
+stops the spinning thread of rclpy's executors. Here the wait set is built again without the
+destroyed entity.
 """
 
 from __future__ import annotations
@@ -30,9 +35,13 @@ from rclpy.context import Context
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException,
                              ShutdownException, TimeoutException)
+from rclpy.logging import get_logger
 from rclpy.task import Future
 
 __all__ = ['GraspPlannerExecutor', 'InlineCallbackGroup']
+
+#: Wait sets that may fail in a row on an entity destroyed meanwhile before spin raises.
+MAX_WAIT_SET_FAILURES = 10
 
 
 class InlineCallbackGroup(MutuallyExclusiveCallbackGroup):
@@ -67,6 +76,7 @@ class GraspPlannerExecutor(Executor):
         self._submitted_lock = threading.Lock()
         self._submitted: set[Future] = set()
         self._pool_tasks: list[Future] = []
+        self._wait_set_failures = 0
         # The task list is private to rclpy's Executor: without it (another rclpy), a queued
         # task can be yielded again, and the dedup set below keeps it from running twice.
         self._can_hold_tasks = hasattr(self, '_tasks') and hasattr(self, '_tasks_lock')
@@ -96,14 +106,21 @@ class GraspPlannerExecutor(Executor):
                 ConditionReachedException):
             return
         except (AttributeError, InvalidHandle):
-            # shutdown() from another thread destroys the guard conditions while this thread
-            # builds its wait set (rclpy 7.1): a shutdown, not an error.
+            # Another thread destroyed what this one was adding to its wait set (rclpy 7.1
+            # takes no lock there): shutdown() the guard conditions, or a callback (a
+            # lifecycle cleanup) a publisher or subscription. The next wait set is built
+            # without it; only a failure that persists is an error.
+            self._wait_set_failures += 1
             if getattr(self, '_is_shutdown', False):
                 return
-            raise
+            if self._wait_set_failures > MAX_WAIT_SET_FAILURES:
+                raise
+            self._cb_iter = None
+            return
+        self._wait_set_failures = 0
         if isinstance(getattr(entity, 'callback_group', None), InlineCallbackGroup):
             handler()
-            handler.result()  # raises what the callback raised, as SingleThreadedExecutor
+            _result(handler)  # raises what the callback raised, as SingleThreadedExecutor
         else:
             self._submit(handler, entity, node)
         self._raise_pool_exceptions()
@@ -140,4 +157,15 @@ class GraspPlannerExecutor(Executor):
     def _raise_pool_exceptions(self) -> None:
         for task in [t for t in self._pool_tasks if t.done()]:
             self._pool_tasks.remove(task)
-            task.result()  # raises what the callback raised, as MultiThreadedExecutor
+            _result(task)  # raises what the callback raised, as MultiThreadedExecutor
+
+
+def _result(task: Future) -> None:
+    """Raise what a finished callback task raised, unless its entity was destroyed meanwhile."""
+    try:
+        task.result()
+    except InvalidHandle as error:
+        # Taking the message (or the request) of a subscription (or service) that a callback
+        # on another thread destroyed after the wait: nothing to run. Said, in case it was a
+        # callback's own use of a destroyed entity.
+        get_logger('grasp_planner.executor').warning(f'callback of a destroyed entity: {error}')

@@ -121,3 +121,32 @@ def test_a_coroutine_callback_is_resumed_once_what_it_awaits_is_done(ros):
     awaited.set_result(None)
     assert finished.wait(WAIT)
     assert len(calls) == 1
+
+
+def test_spinning_survives_callbacks_that_destroy_and_create_entities(ros):
+    # A lifecycle cleanup destroys publishers and subscriptions from a pool thread while the
+    # spinning thread builds its wait set; rclpy's executors can stop with InvalidHandle then.
+    node, executor, thread, errors = ros
+    ticks = []
+    churned = []
+    entities = []
+
+    def churn():
+        for entity in entities:
+            if hasattr(entity, 'publish'):
+                node.destroy_publisher(entity)
+            else:
+                node.destroy_subscription(entity)
+        entities.clear()
+        for index in range(20):
+            entities.append(node.create_publisher(Int64, f'churn_{index}', ALL))
+            entities.append(node.create_subscription(Int64, f'churn_{index}', lambda m: None,
+                                                     ALL))
+        churned.append(1)
+    node.create_timer(0.001, churn, callback_group=MutuallyExclusiveCallbackGroup())
+    node.create_timer(0.001, lambda: ticks.append(1), callback_group=InlineCallbackGroup())
+    thread.start()
+    assert wait_until(lambda: len(churned) >= 200, 30.0)
+    assert not errors and thread.is_alive()
+    before = len(ticks)
+    assert wait_until(lambda: len(ticks) > before + 20)

@@ -9,6 +9,7 @@ import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped
+from grasp_planner.executor import GraspPlannerExecutor
 from grasp_planner.lifecycle_node import GraspPlannerLifecycleNode
 from grasp_planner.node import INPUT_QOS, LATCHED_QOS
 from lifecycle_msgs.msg import Transition
@@ -18,7 +19,6 @@ import msg_adapters
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Header
 from test_node import tripod_contacts, WAIT, wait_until
@@ -49,7 +49,8 @@ class LifecycleHarness:
             PoseArray, '/grasp_planner/contact_candidates', 10)
         self.change = self.peer.create_client(ChangeState, '/grasp_planner/change_state')
         self.get = self.peer.create_client(GetState, '/grasp_planner/get_state')
-        self.executor = MultiThreadedExecutor(num_threads=3, context=self.context)
+        # The executor of grasp_planner.node.spin, which the lifecycle node's main uses.
+        self.executor = GraspPlannerExecutor(num_threads=3, context=self.context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.peer)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
