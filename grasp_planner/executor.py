@@ -75,7 +75,9 @@ class GraspPlannerExecutor(Executor):
         self._pool = ThreadPoolExecutor(num_threads, thread_name_prefix='grasp_planner_cb')
         self._submitted_lock = threading.Lock()
         self._submitted: set[Future] = set()
-        self._pool_tasks: list[Future] = []
+        # Tasks handed to the pool whose outcome spin has not read yet (a coroutine waiting
+        # on something is handed over again each time it is resumed: a set).
+        self._pool_tasks: set[Future] = set()
         self._wait_set_failures = 0
         # The task list is private to rclpy's Executor: without it (another rclpy), a queued
         # task can be yielded again, and the dedup set below keeps it from running twice.
@@ -133,7 +135,7 @@ class GraspPlannerExecutor(Executor):
         if self._can_hold_tasks:
             with self._tasks_lock:
                 self._tasks = [t for t in self._tasks if t[0] is not task]
-        self._pool_tasks.append(task)
+        self._pool_tasks.add(task)
         try:
             self._pool.submit(self._run, task, entity, node)
         except RuntimeError:  # the pool is shut down: so is the executor
@@ -156,7 +158,7 @@ class GraspPlannerExecutor(Executor):
 
     def _raise_pool_exceptions(self) -> None:
         for task in [t for t in self._pool_tasks if t.done()]:
-            self._pool_tasks.remove(task)
+            self._pool_tasks.discard(task)
             _result(task)  # raises what the callback raised, as MultiThreadedExecutor
 
 
