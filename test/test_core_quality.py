@@ -450,6 +450,21 @@ def test_degenerate_wrench_sets_give_clean_zeros(wrenches):
     assert quality.volume == 0.0
 
 
+@pytest.mark.parametrize('thickness, rank', [(0.6e-9, 5), (2e-9, 6)])
+def test_the_rank_cutoff_is_relative_to_the_largest_singular_value(thickness, rank):
+    # The cross-polytope with one axis squeezed to `thickness`: its singular values are sqrt(2)
+    # (five times) and sqrt(2) thickness, so the ratio to the largest is the thickness itself,
+    # and QualityTolerances.rank (1e-9) splits the two cases. A cutoff of rank / s_max instead
+    # of rank * s_max (0.7e-9 here) would count the thinner set as full-dimensional.
+    quality = evaluate_wrenches(np.vstack([np.eye(6), -np.eye(6)]) * [1, 1, 1, 1, 1, thickness])
+    assert quality.rank == rank
+    if rank < 6:
+        assert_clean_non_closure(quality)
+        assert quality.volume == 0.0
+    else:
+        assert quality.volume == pytest.approx(2 ** 6 / math.factorial(6) * thickness, rel=1e-9)
+
+
 @pytest.mark.parametrize('dim', [3, 6])
 def test_simplex_with_the_origin_as_a_vertex_has_volume_but_no_closure(dim):
     wrenches = np.vstack([np.zeros(dim), np.eye(dim)])
