@@ -408,6 +408,20 @@ def test_should_stop_cancels_the_search_between_chunks_and_evaluations():
                             should_stop=lambda: True)
 
 
+def test_should_stop_cancels_a_search_that_never_reaches_an_exact_evaluation():
+    # The planner's timeout must stop a search even while it only streams and filters
+    # combinations (a hand that rejects them all): the check runs per chunk, not only per
+    # exact evaluation.
+    candidates = _ring_for_stop(10)
+
+    def reject_all(rows):
+        return np.zeros(len(rows), dtype=bool)
+    assert rank_grasps(candidates, fingers=3, combination_filter=reject_all) == []
+    with pytest.raises(SearchCancelled):
+        rank_grasps(candidates, fingers=3, should_stop=lambda: True,
+                    combination_filter=reject_all)
+
+
 def test_a_should_stop_that_never_fires_changes_nothing():
     candidates = _ring_for_stop(9)
     plain = rank_grasps(candidates, fingers=3)
