@@ -21,6 +21,7 @@ from grasp_planner.core import (
 )
 from grasp_planner.core import search_bounds, search_fast
 from grasp_planner.core.search import (
+    DUPLICATE_NORMAL_TOLERANCE,
     rank_grasps_sampled,
     search_with_stats,
     unique_candidate_indices,
@@ -256,6 +257,25 @@ def test_what_counts_as_a_duplicate():
     # A chain a ~ b ~ c with a, c apart: b goes, c stays (scanned in position order).
     chain = [Contact([x, 0.0, 0.05], [0.0, 0.0, -1.0]) for x in (0.0, 0.6e-6, 1.2e-6)]
     assert unique_candidate_indices(chain, 1e-6) == (0, 2)
+
+
+def test_normals_exactly_the_normal_tolerance_apart_are_duplicates():
+    # "At most DUPLICATE_NORMAL_TOLERANCE apart" includes the tolerance itself: find a tilt
+    # whose unit normal is exactly 1e-6 from the first in floating point, and the next one
+    # beyond it.
+    first = Contact([0.0, 0.0, 0.05], [0.0, 0.0, -1.0], 0.5)
+
+    def tilted(angle):
+        return Contact([0.0, 0.0, 0.05], [np.sin(angle), 0.0, -np.cos(angle)], 0.5)
+
+    def apart(angle):
+        return float(np.linalg.norm(first.normal - tilted(angle).normal))
+    angles = [1e-6 + k * 2e-22 for k in range(-1000, 1000)]
+    exact = [a for a in angles if apart(a) == DUPLICATE_NORMAL_TOLERANCE]
+    beyond = [a for a in angles if apart(a) > DUPLICATE_NORMAL_TOLERANCE]
+    assert exact and beyond
+    assert unique_candidate_indices([first, tilted(exact[0])], 1e-6) == (0,)
+    assert unique_candidate_indices([first, tilted(beyond[0])], 1e-6) == (0, 1)
 
 
 @pytest.mark.parametrize('value', [-1e-6, float('nan'), float('inf'), 'near', True])
