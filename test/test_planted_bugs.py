@@ -35,7 +35,7 @@ from grasp_planner.core.robust import (
     Uncertainty,
     wilson_interval,
 )
-from grasp_planner.core.search import search_with_stats
+from grasp_planner.core.search import rank_grasps_sampled, search_with_stats
 from grasp_planner.planning.bandit import GraspBandit
 from grasp_planner.planning.force_targets import target_options
 from grasp_planner.planning.parameters import from_values, QUALITY_METRICS
@@ -297,14 +297,17 @@ def test_one_wrench_and_planar_wrenches_are_valid_input():
 
 
 def test_the_search_functions_default_to_eight_cone_edges():
-    # Every ranking entry point scores with m = 8 unless told otherwise (docs/search.md).
+    # Every ranking entry point scores with m = 8 and three fingers unless told otherwise
+    # (docs/search.md).
     candidates = ring_candidates(5, jitter=0.3, seed=2)
     rankings = (rank_grasps(candidates, max_grasps=3),
                 rank_grasps_exhaustive(candidates, max_grasps=3),
-                search_with_stats(candidates, max_grasps=3).ranked_grasps)
+                search_with_stats(candidates, max_grasps=3).ranked_grasps,
+                rank_grasps_sampled(candidates, max_grasps=3, samples=10, seed=0))
     for ranking in rankings:
         assert len(ranking) == 3
         for ranked in ranking:
+            assert len(ranked.contact_indices) == 3
             assert ranked.score == pytest.approx(evaluate_grasp(ranked.grasp, 8).epsilon,
                                                  rel=1e-12)
             assert ranked.score != pytest.approx(evaluate_grasp(ranked.grasp, 9).epsilon,
