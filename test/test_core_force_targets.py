@@ -4,6 +4,7 @@ import itertools
 import math
 
 from grasp_factories import antipodal_pair, random_grasp, tripod
+from grasp_planner.core import _clarabel_backend
 from grasp_planner.core import (
     Contact,
     ForceOptimizer,
@@ -176,3 +177,37 @@ def test_bad_target_options_are_rejected_by_name(name, value):
         ForceOptimizer(tripod(0.5), **{name: value})
     with pytest.raises(InvalidInputError, match=name):
         optimize_forces(tripod(0.5), weight(1.0), **{name: value})
+
+
+def test_the_iterations_of_a_unique_target_count_both_stages():
+    # ForceSolution.iterations is the solver's whole work: for the unique target that is the
+    # min-max stage (the same problem as without the tolerance) and the least-squares stage.
+    grasp, wrench = box_grasp(), weight(1.0)
+    stage_one = ForceOptimizer(grasp, solver='clarabel').solve(wrench)
+    both = ForceOptimizer(grasp, solver='clarabel', optimum_tolerance=0.05).solve(wrench)
+    assert stage_one.ok and both.ok
+    assert stage_one.iterations > 0
+    assert both.iterations > stage_one.iterations
+
+
+@pytest.mark.parametrize('tolerance', [0.0, 0.05])
+def test_the_iterations_count_every_clarabel_run(monkeypatch, tolerance):
+    # A 1 uN load on two contacts of friction 1e-5 needs 0.05 N normal forces: 5e4 times the
+    # wrench, beyond the bound the solve lowers to (BOUND_SCALE_LIMIT), so Clarabel runs again
+    # with the full 1 N bound (and, with a tolerance, the least-squares stage runs after).
+    runs = []
+    original = _clarabel_backend.ClarabelBackend._run
+
+    def counted(self, *args, **kwargs):
+        result = original(self, *args, **kwargs)
+        runs.append(result.iterations)
+        return result
+    monkeypatch.setattr(_clarabel_backend.ClarabelBackend, '_run', counted)
+    grasp = Grasp([Contact([0.05, 0.0, 0.0], [-1.0, 0.0, 0.0], 1e-5),
+                   Contact([-0.05, 0.0, 0.0], [1.0, 0.0, 0.0], 1e-5)])
+    solution = ForceOptimizer(grasp, solver='clarabel', max_normal_force=1.0,
+                              optimum_tolerance=tolerance).solve([0.0, 0.0, 1e-6, 0, 0, 0])
+    assert solution.ok
+    np.testing.assert_allclose(solution.normal_forces, 0.05, rtol=1e-4)
+    assert len(runs) == (3 if tolerance else 2) and min(runs) > 0
+    assert solution.iterations == sum(runs)
