@@ -103,6 +103,10 @@ def test_the_linearized_backend_honours_margin_and_minimum():
     assert np.all(cone_use(both, grasp) <= 0.7 * (1 + 1e-6))
     assert np.max(cone_use(plain, grasp)) > 0.75
     np.testing.assert_allclose(same.forces, both.forces, atol=1e-9)
+    # The margin alone: no minimum force to lift the forces off the cones' edges.
+    margin = optimize_forces_linearized(grasp, weight(1.0), friction_margin=0.3)
+    assert margin.ok and np.max(cone_use(margin, grasp)) <= 0.7 * (1 + 1e-6)
+    assert margin.objective > plain.objective
 
 
 def test_the_defaults_are_the_exact_optimum_bit_for_bit():

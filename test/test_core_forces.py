@@ -755,6 +755,18 @@ def test_the_default_optimizer_matches_the_clarabel_reference(seed):
 
 
 @needs_numba
+def test_resolve_solver_maps_only_auto_to_the_loaded_kernel():
+    # Once the kernel is loaded 'auto' means the interior point method; an explicit choice is
+    # itself whatever the kernel's state (the planner's cache key records this answer).
+    load_force_kernel()
+    assert forces.resolve_solver('auto') is ForceSolver.INTERIOR_POINT
+    for solver in ForceSolver:
+        if solver is not ForceSolver.AUTO:
+            assert forces.resolve_solver(solver) is solver
+            assert forces.resolve_solver(solver.value) is solver
+
+
+@needs_numba
 def test_load_force_kernel_loads_the_kernel_for_every_later_optimizer():
     waited = load_force_kernel()
     assert isinstance(waited, float) and waited >= 0.0

@@ -14,6 +14,7 @@ grasp_planner.tools.reliability_report``).
 """
 
 from collections import Counter
+import dataclasses
 import math
 
 from grasp_factories import antipodal_pair, tripod
@@ -26,6 +27,8 @@ from grasp_planner.core import (
     optimize_forces_linearized,
 )
 from grasp_planner.core import forces
+from grasp_planner.core._answer_check import ANSWER_TOLERANCE
+from grasp_planner.core._force_problem import _checked
 from grasp_planner.planning.parameters import from_values
 from grasp_planner.planning.planner import GraspPlanner, PlanKind, PlanStatus
 import numpy as np
@@ -465,3 +468,17 @@ def test_bounds_just_above_the_smallest_feasible_one_are_solved_and_below_it_inf
                   f'infeasible), {tally["infeasible, infeasible"]} of {2 * cases} infeasible '
                   f'infeasible; answered by OSQP {solvers["osqp"]}, by Clarabel '
                   f'{solvers["clarabel"]}')
+
+
+def test_an_answer_exactly_at_the_answer_tolerance_stays_optimal():
+    # "Must meet G f = w to ANSWER_TOLERANCE of ||w||" includes the tolerance itself: a
+    # residual of exactly 1e-6 ||w|| keeps 'optimal', the next float above it is 'inaccurate'.
+    wrench = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    optimizer = forces.ForceOptimizer(tripod(0.8), solver='clarabel')
+    solution = optimizer.solve(wrench)
+    assert solution.status is forces.SolveStatus.OPTIMAL and solution.residual < 1e-9
+    layout = optimizer.problem.layout
+    at = dataclasses.replace(solution, residual=ANSWER_TOLERANCE)
+    above = dataclasses.replace(solution, residual=math.nextafter(ANSWER_TOLERANCE, 1.0))
+    assert _checked(at, layout, None, wrench).status is forces.SolveStatus.OPTIMAL
+    assert _checked(above, layout, None, wrench).status is forces.SolveStatus.INACCURATE
