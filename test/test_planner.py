@@ -9,8 +9,10 @@ from grasp_planner.core.mesh import object_model_from_arrays
 from grasp_planner.planning.parameters import from_values
 from grasp_planner.planning.planner import (
     automatic_torque_scale,
+    build_object_model,
     DEFAULT_OBJECT_MASS,
     GraspPlanner,
+    ModelSource,
     object_mass_of,
     PlanKind,
     PlanningWorker,
@@ -303,6 +305,16 @@ def test_without_a_model_object_mass_zero_is_the_default_mass():
     assert result.object_mass == DEFAULT_OBJECT_MASS
     assert_holds_weight(result, DEFAULT_OBJECT_MASS)
     assert object_mass_of(from_values({'object_mass': 2.0}), None) == (2.0, 'parameter')
+
+
+@pytest.mark.parametrize('object_mass, expected', [(0.3, 0.3), (2.5, 2.5), (0.0, None)])
+def test_a_built_model_takes_object_mass_when_positive_else_density_times_volume(
+        object_mass, expected):
+    vertices, faces = box_arrays()
+    params = from_values({'object_mass': object_mass, 'object_density': 500.0})
+    model, notes = build_object_model(ModelSource('message', 'box', vertices, faces), params)
+    assert model.mass == pytest.approx(500.0 * box_volume() if expected is None else expected)
+    assert notes == []
 
 
 # With an object model (a box whose centre is away from the object-frame origin).
