@@ -107,6 +107,18 @@ def test_without_noise_a_robust_tripod_always_holds():
     assert result.epsilon_quantile == pytest.approx(nominal.epsilon)
 
 
+@pytest.mark.parametrize('with_epsilon', [True, False])
+def test_a_single_sample_is_a_valid_request(with_epsilon):
+    # samples >= 1: one draw gives P(force closure) 0 or 1 and its Wilson interval.
+    grasp = tripod(friction=0.8)
+    result = robust_quality(grasp, Uncertainty(), samples=1, seed=3, with_epsilon=with_epsilon)
+    assert result.samples == 1 and result.p_force_closure == 1.0
+    assert result.p_interval == (pytest.approx(wilson_interval(1, 1)[0]), 1.0)
+    assert len(perturbed_grasps(grasp, Uncertainty(), samples=1, seed=3)) == 1
+    with pytest.raises(InvalidInputError, match='samples'):
+        robust_quality(grasp, Uncertainty(), samples=0)
+
+
 def test_probability_of_closure_falls_as_normal_noise_grows():
     grasp = tripod(friction=0.8)
     levels = [0.0, 0.2, 0.4, 0.8]
