@@ -8,8 +8,11 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, WrenchStamped
 from grasp_planner.core import Contact, ContactModel, Grasp, InvalidInputError
+from grasp_planner.core.hands import ParallelJaw
+from grasp_planner.planning.parameters import from_values
 import msg_adapters as ma
 from msg_adapters import errors
+from msg_adapters.hands import hand_markers
 import numpy as np
 import pytest
 from sensor_msgs.msg import PointCloud2, PointField
@@ -942,3 +945,47 @@ def test_mesh_round_trip_and_rejections():
     with pytest.raises(ma.RejectedInput) as caught:
         ma.mesh_to_arrays(msg)
     assert reason(caught) == 'non_finite'
+
+
+def test_hand_markers_are_the_two_fingers_at_the_aperture_and_the_palm_behind():
+    # TCP frame: y the closing line, z the approach; the finger boxes stand from the palm face
+    # (z = -tcp_offset) to the fingertips (z = pad_depth / 2), their inner faces at +-aperture/2,
+    # and the palm box is behind the palm face.
+    hand = ParallelJaw()
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
+    origin, aperture = np.array([0.1, 0.0, 0.2]), 0.05
+    markers = hand_markers(hand, turn, origin, aperture, Header(frame_id='world'))
+    assert [m.id for m in markers] == [0, 1, 2]
+    assert all(m.type == Marker.CUBE and m.header.frame_id == 'world' for m in markers)
+    half, t = aperture / 2, hand.pad_thickness
+    z_palm, z_tip = -hand.tcp_offset, hand.pad_depth / 2
+    expected = [  # (centre, size) in the TCP frame
+        ([0.0, -half - t / 2, (z_palm + z_tip) / 2], [hand.pad_width, t, z_tip - z_palm]),
+        ([0.0, half + t / 2, (z_palm + z_tip) / 2], [hand.pad_width, t, z_tip - z_palm]),
+        ([0.0, 0.0, z_palm - hand.palm_height / 2],
+         [hand.palm_width, hand.palm_length, hand.palm_height])]
+    for marker, (centre, size) in zip(markers, expected):
+        position = marker.pose.position
+        np.testing.assert_allclose([position.x, position.y, position.z],
+                                   turn @ np.array(centre) + origin, atol=1e-12)
+        q = marker.pose.orientation
+        np.testing.assert_allclose(ma.quaternion_to_matrix([q.x, q.y, q.z, q.w]), turn,
+                                   atol=1e-12)
+        np.testing.assert_allclose([marker.scale.x, marker.scale.y, marker.scale.z], size,
+                                   atol=1e-12)
+
+
+def test_the_parsers_default_contact_parameters_are_the_nodes():
+    # A caller that leaves friction, model and torsion out gets the node's defaults.
+    defaults = from_values({})
+    kwargs = {'world_frame': WORLD, 'object_frame': OBJECT, 'object_transform': object_pose()}
+    contacts = tripod_contacts()
+    parsed = [ma.pose_array_to_contacts(ma.contacts_to_pose_array(contacts, header(OBJECT)),
+                                        **kwargs),
+              ma.cloud_to_contacts(ma.contacts_to_cloud(contacts, header(OBJECT)), **kwargs)]
+    for candidates in parsed:
+        assert len(candidates) == 3
+        for contact in candidates:
+            assert contact.friction == defaults.friction_coefficient
+            assert contact.model is ContactModel(defaults.contact_model)
+            assert contact.torsional_friction == defaults.torsional_friction

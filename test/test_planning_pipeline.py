@@ -144,3 +144,23 @@ def test_the_demo_samples_the_candidates_the_planner_samples(fingers):
     for a, b in zip(shown, planned):
         np.testing.assert_array_equal(a.position, b.position)
         np.testing.assert_array_equal(a.normal, b.normal)
+
+
+@pytest.mark.parametrize('count, attempts', [(10, 256), (40, 400)])
+def test_two_finger_sampling_tries_twenty_points_per_pair_and_at_least_256(
+        monkeypatch, count, attempts):
+    # The documented budget of sample_candidates for antipodal pairs: count // 2 pairs wanted,
+    # at most ANTIPODAL_ATTEMPTS_PER_PAIR (20) surface points each, never fewer than 256.
+    seen = []
+    real = pipeline.sample_antipodal_pairs
+
+    def spy(model, wanted, **kwargs):
+        seen.append((wanted, kwargs['max_attempts']))
+        return real(model, wanted, **kwargs)
+    monkeypatch.setattr(pipeline, 'sample_antipodal_pairs', spy)
+    model = load_demo_object()
+    contacts = pipeline.sample_candidates(model, 2, count, seed=4, friction=0.5)
+    assert seen == [(count // 2, attempts)]
+    assert 0 < len(contacts) <= count and len(contacts) % 2 == 0
+    for first, second in zip(contacts[::2], contacts[1::2]):
+        assert float(np.dot(first.normal, second.normal)) < 0.0

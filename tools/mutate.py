@@ -69,7 +69,7 @@ MODULES = {
     'grasp_planner/ros/node.py': ('test/test_node.py', 'test/test_reliability.py',
                                   'test/test_planted_bugs.py'),
     'msg_adapters': ('test/test_msg_adapters.py', 'test/test_msg_adapters_fuzz.py',
-                     'test/test_fuzz_adapters_more.py'),
+                     'test/test_fuzz_adapters_more.py', 'test/test_point_cloud.py'),
 }
 #: Entries of MODULES that stand for several files: the node is one class made of mixins, one
 #: module each (grasp_planner/ros/node.py says which), mutated and reported as one module; the
