@@ -67,11 +67,12 @@ def test_switching_to_a_robust_metric_publishes_probabilities_of_closure(harness
     assert np.all(np.diff(robust['p_force_closure']) <= 0.0)
     assert np.all(robust['p_low'] <= robust['p_force_closure'])
     assert np.all(robust['p_force_closure'] <= robust['p_high'])
-    # The same numbers as the core on the same grasps, noise model and seed (the planner
-    # indexes the candidates in their canonical order).
+    # The same numbers as the core on the same grasps, noise model and the documented base
+    # seed 0 (docs/node.md; the planner indexes the candidates in their canonical order).
     pool = rank_grasps(canonical_contacts(candidates), fingers=3, torque_scale=TORQUE_SCALE,
                        max_grasps=4)
-    expected = robust_rerank(pool, Uncertainty(0.003, 0.2, 0.2), 8, ROBUST_SEED)
+    assert ROBUST_SEED == 0
+    expected = robust_rerank(pool, Uncertainty(0.003, 0.2, 0.2), 8, 0)
     np.testing.assert_array_equal(robust['p_force_closure'],
                                   [g.robust.p_force_closure for g in expected])
     np.testing.assert_allclose(robust['epsilon'], [g.quality.epsilon for g in expected],
