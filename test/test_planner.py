@@ -83,8 +83,11 @@ def test_waits_for_a_pose_then_for_candidates():
     result = planner.plan(NOW)
     assert result.status is PlanStatus.NO_OBJECT_POSE and result.reason == 'no_object_pose'
     planner.set_object_pose(np.eye(3), np.zeros(3), NOW)
-    assert planner.plan(NOW).status is PlanStatus.NO_CANDIDATES
-    assert not planner.plan(NOW).grasps
+    waiting = planner.plan(NOW)
+    assert waiting.status is PlanStatus.NO_CANDIDATES and not waiting.grasps
+    # No ranking was run: no torque scale or mass was chosen (/diagnostics shows 0).
+    for early in (result, waiting):
+        assert early.torque_scale == 0.0 and early.object_mass == 0.0
 
 
 def test_tripod_is_planned_and_its_forces_hold_the_weight_inside_the_cones():

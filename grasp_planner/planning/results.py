@@ -98,10 +98,11 @@ class PlanResult:
     object_pose : the pose used (None before one arrived)
     applied_wrench : (6,) float [N, N m], the wrench the contacts apply to the object about its
         centre of mass, object frame (minus the external wrench)
-    torque_scale : lambda [1/m] used by the quality metrics
+    torque_scale : lambda [1/m] used by the quality metrics (0.0 when the plan stopped before)
     planning_time : wall time of the cycle [s]
     reason : a snake_case counter key for a result that is not PLANNED, '' otherwise
-    object_mass : the mass [kg] whose weight the plan holds (when no external wrench arrived)
+    object_mass : the mass [kg] whose weight the plan holds (when no external wrench arrived;
+        0.0 when the plan stopped before choosing it)
     candidates_source : 'topic' or 'object_model', '' before there are candidates
     combinations : C(candidates, fingers), the search's size
     plan_serial : the number of the PLANNED plan whose grasps these are (1, 2, ... per
