@@ -64,6 +64,13 @@ def test_grasp_distance_is_the_bottleneck_over_permutations():
             b = a[rng.permutation(k)] + rng.normal(scale=0.01, size=(k, 3))
             assert grasp_distance(a, b) == pytest.approx(brute_force_distance(a, b), abs=1e-15)
             assert grasp_distance(a, b) == pytest.approx(grasp_distance(b, a), abs=1e-15)
+    # Two contacts of a near one of b, two of b near one of a: every row and column has a
+    # near partner (the lower bound of the search is 0.01), yet any pairing moves one contact
+    # about 1 m.
+    a = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.01, 0.0, 0.0]])
+    b = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [1.005, 0.0, 0.0]])
+    assert grasp_distance(a, b) == pytest.approx(brute_force_distance(a, b), abs=1e-15)
+    assert grasp_distance(a, b) == pytest.approx(0.99)
     assert grasp_distance(np.zeros((2, 3)), np.zeros((3, 3))) == math.inf
     assert grasp_distance(np.zeros((2, 3)), np.zeros((2, 2))) == math.inf
 
