@@ -89,6 +89,14 @@ def test_grasp_validation_names_the_field(args, kwargs, field):
         Grasp(*args, **kwargs)
 
 
+def test_the_cone_edge_functions_default_to_eight_edges():
+    contact = Contact([0, 0, 0.1], [0, 0, -1], friction=0.5)
+    np.testing.assert_array_equal(cone_edge_forces(contact), cone_edge_forces(contact, 8))
+    assert cone_edge_forces(contact).shape == (8, 3)
+    grasp = Grasp([contact, Contact([0, 0, -0.1], [0, 0, 1], friction=0.5)])
+    assert primitive_wrenches(grasp)[0].shape == (16, 6)
+
+
 @pytest.mark.parametrize('cone_edges', [2, 0, -3, 2.5, True])
 def test_cone_edges_validation_names_the_field(cone_edges):
     contact = Contact([0, 0, 0.1], [0, 0, -1])
