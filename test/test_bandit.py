@@ -191,6 +191,13 @@ def test_state_round_trips_through_the_file(tmp_path):
      b'[{"id": "arm-1", "positions": [[0, "x", 0]], "prior_p": 0.5, "successes": 0, '
      b'"failures": 0}]}', 'invalid'),
     (b'{"schema": "grasp_planner.bandit", "version": 1, "arms": []}', 'next_arm'),
+    (b'{"schema": "grasp_planner.bandit", "version": 1, "next_arm": 2, "arms": '
+     b'[{"id": "arm-1", "positions": [[0, 0, 0]], "prior_p": 0.5, "successes": 0, '
+     b'"failures": 0}, {"id": "arm-1", "positions": [[1, 0, 0]], "prior_p": 0.5, '
+     b'"successes": 0, "failures": 0}]}', r'arms\[1\]\.id must be a unique string'),
+    (b'{"schema": "grasp_planner.bandit", "version": 1, "next_arm": 1, "arms": '
+     b'[{"id": 7, "positions": [[0, 0, 0]], "prior_p": 0.5, "successes": 0, '
+     b'"failures": 0}]}', r'arms\[0\]\.id must be a unique string'),
     (b'{"schema": "grasp_planner.bandit", "version": 1, "object_id": "box", "next_arm": 1, '
      b'"arms": []}', 'box'),
 ])

@@ -272,6 +272,9 @@ def test_parameter_sets_are_validated_with_reasons(harness):
     assert not remote.successful and 'quality_metric: must be one of' in remote.reason
     descriptor = node.describe_parameter('fingers')
     assert descriptor.integer_range[0].to_value == 8 and descriptor.description
+    # A parameter outside the planner's table (rclpy's own) is not the planner's to refuse.
+    [result] = node.set_parameters([Parameter('use_sim_time', value=False)])
+    assert result.successful, result.reason
 
 
 def test_friction_change_replans_live(harness):
