@@ -17,6 +17,7 @@ from grasp_planner.planning.parameters import InvalidParameterError, PARAMETER_N
 from grasp_planner.planning.planner import STANDARD_GRAVITY
 from grasp_planner.ros.executor import GraspPlannerExecutor
 from grasp_planner.ros.node import GraspPlannerNode, INPUT_QOS, LATCHED_QOS
+from grasp_planner.ros.spin import run_node
 import msg_adapters
 import numpy as np
 import pytest
@@ -526,3 +527,12 @@ def test_a_failing_wrench_callback_path_falls_back_to_the_worker(harness):
     wrenches = wrenches_of(h.wait_for('contact_wrenches', after=seen))
     np.testing.assert_allclose(wrenches[:, 2].sum(), 2.5, atol=1e-6)
     assert h.thread.is_alive()  # the executor kept spinning
+
+
+def test_run_node_answers_help_without_starting_ros(capsys):
+    # In process (test_first_day_tools.py runs the executables): --help prints the usage and
+    # returns 0 before a node is built.
+    def never():
+        raise AssertionError('a node was built for --help')
+    assert run_node(never, ['--help']) == 0
+    assert capsys.readouterr().out.startswith('usage: grasp_planner_node ')
