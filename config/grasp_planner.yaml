@@ -144,6 +144,10 @@ grasp_planner:
     # among those within (1 + this) x the smallest largest force, which is continuous in the
     # wrench; 0 = the exact optimum (not unique). docs/core.md. ([0, 1])
     force_optimum_tolerance: 0.05
+    # Stiffness [N/m] of the fingertip controller executing the targets: grasps whose targets
+    # need over half of it to hold stably go after the others (docs/simulation.md, section 9);
+    # 0 = ranked order only. ([0, 1e6])
+    fingertip_stiffness: 300.0
     # Hand model (docs/hands.md): point_contacts (any combination of fingers candidates),
     # parallel_jaw (two pads: aperture range, normals near the closing line, a collision-free
     # approach, TCP poses) or multi_finger (hand.fingertips tips within a span and apart); the

@@ -2,15 +2,18 @@
 """
 Simulate the node's default targets on objects no one tuned for (docs/simulation.md, 9).
 
-The 22 objects of :mod:`grasp_planner.sim.object_set`, each planned by the ROS-free planner with
-the node's default parameters, the best grasp's published targets simulated for 2 s with the
-simulated friction equal to the planned one and 0.8 x it; the same for the plain exact optimum
-(friction margin, minimum normal force and optimum tolerance all 0). Prints the markdown tables
-of docs/simulation.md and writes the figure.
+The 22 objects of :mod:`grasp_planner.sim.object_set` (or, with ``--set held_out``, the 22 of
+its held-out set), each planned by the ROS-free planner with the node's default parameters,
+the best grasp's published targets simulated for 2 s with the simulated friction equal to the
+planned one and 0.8 x it; the same with the best grasp by quality alone (fingertip_stiffness
+0) and for the plain exact optimum (friction margin, minimum normal force, optimum tolerance
+and fingertip_stiffness all 0). Prints the markdown tables of docs/simulation.md and writes
+the figure.
 
 Usage (from the repository root)::
 
     .venv/bin/python scripts/object_set_study.py [--figure docs/figures/simulation/object_set.png]
+    .venv/bin/python scripts/object_set_study.py --set held_out
     .venv/bin/python scripts/object_set_study.py --variant margin0.4=friction_margin:0.4
 """
 
@@ -25,11 +28,13 @@ from typing import Any, Optional, Sequence
 from grasp_planner.planning.parameters import GraspPlannerParameters
 from grasp_planner.sim.object_set import (
     EXACT_OPTIMUM,
+    held_out_set,
     HULL_TOLERANCE,
     object_set,
     ObjectRun,
     plan_object,
     PlannedObject,
+    RANKED_ONLY,
     run_object,
 )
 import numpy as np
@@ -61,6 +66,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--variant', action='append', default=[], type=_variant,
                         help='LABEL=name:value,... extra parameter overrides to measure')
     parser.add_argument('--objects', default='', help='comma-separated subset of the names')
+    parser.add_argument('--set', choices=('objects', 'held_out'), default='objects',
+                        help='the object set, or the held-out set of other objects')
     args = parser.parse_args(argv)
     start = time.perf_counter()
     defaults = GraspPlannerParameters()
@@ -68,8 +75,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                      f'{defaults.min_normal_force:g} N, tolerance '
                      f'{defaults.force_optimum_tolerance:g})')
     variants: list[tuple[str, dict[str, Any]]] = [
-        (default_label, {}), ('plain exact optimum', dict(EXACT_OPTIMUM))] + args.variant
-    builders = object_set()
+        (default_label, {}), ('plain exact optimum', dict(EXACT_OPTIMUM)),
+        ('node defaults, best grasp by quality only', dict(RANKED_ONLY))] + args.variant
+    builders = object_set() if args.set == 'objects' else held_out_set()
     names = [n for n in builders if not args.objects or n in args.objects.split(',')]
     models = {name: builders[name]() for name in names}
     results: dict[str, dict[str, tuple[PlannedObject, list[ObjectRun]]]] = {}
@@ -101,12 +109,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f'({100.0 * held[0] / max(count, 1):.0f} %) | {held[1]}/{count} '
               f'({100.0 * held[1] / max(count, 1):.0f} %) | {held_convex[0]}/{len(convex)} / '
               f'{held_convex[1]}/{len(convex)} | {cost} |')
-    print('\nPer object (H = held, . = not; largest drift and tilt), mass and the largest target '
-          'force:\n')
+    print('\nPer object (H = held, . = not; largest drift and tilt), mass, the largest target '
+          'force, the place of the published grasp in the quality ranking (0 = best) and the '
+          'critical stiffness K* of its targets:\n')
     header = '| object | mass [kg] | contact depth in the hull [mm] |'
     for label, _ in variants:
         short = label.split(' (')[0]
-        header += f' {short}: max force [N] | sim mu = planned | 0.8 x |'
+        header += f' {short}: max force [N], rank, K* [N/m] | sim mu = planned | 0.8 x |'
     print(header)
     print('|---' * (3 + 3 * len(variants)) + '|')
     for name in names:
@@ -114,7 +123,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         line = f'| {name} | {models[name].mass:.3f} | {depth:.1f} |'
         for label, _ in variants:
             planned, runs = results[label][name]
-            line += f' {planned.max_force:.2f} | {_cell(runs[0])} | {_cell(runs[1])} |'
+            line += (f' {planned.max_force:.2f}, {planned.rank}, {planned.stiffness:.0f} | '
+                     f'{_cell(runs[0])} | {_cell(runs[1])} |')
         print(line)
     if args.figure:
         _figure(args.figure, names, results, [label for label, _ in variants[:2]])

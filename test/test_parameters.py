@@ -42,7 +42,8 @@ SAFETY_PARAMETERS = ('max_clock_skew', 'max_mesh_file_size')
 #: The force solver choice (issue 19), after those.
 SOLVER_PARAMETERS = ('force_solver',)
 #: The force targets that survive execution (issue 16), after those.
-TARGET_PARAMETERS = ('friction_margin', 'min_normal_force', 'force_optimum_tolerance')
+TARGET_PARAMETERS = ('friction_margin', 'min_normal_force', 'force_optimum_tolerance',
+                     'fingertip_stiffness')
 #: The hand model, the table and the raw cloud (issue 17, docs/hands.md), after those.
 HAND_PARAMETERS = (
     'hand.type', 'hand.min_aperture', 'hand.max_aperture', 'hand.pad_width', 'hand.pad_depth',

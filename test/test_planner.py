@@ -260,10 +260,11 @@ def test_reoptimize_last_reports_an_infeasible_wrench_without_dropping_the_plan(
 
 
 def test_force_parameters_keep_the_ranking():
-    planner = planner_with(ring(5))
+    # The publishing order of fingertip_stiffness depends on the forces: ranked order only.
+    planner = planner_with(ring(5), fingertip_stiffness=0.0)
     first = planner.plan(NOW)
     planner.set_parameters(from_values({'object_mass': 2.0, 'force_objective':
-                                        'min_sum_squares'}))
+                                        'min_sum_squares', 'fingertip_stiffness': 0.0}))
     second = planner.plan(NOW)
     assert [g.ranked for g in second.grasps] == [g.ranked for g in first.grasps]
     assert_holds_weight(second, 2.0)

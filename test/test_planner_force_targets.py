@@ -1,6 +1,7 @@
 """The planner's force targets: the node's friction_margin, min_normal_force, optimum tolerance."""
 
 from grasp_planner.core import Contact
+from grasp_planner.core.force_stiffness import critical_stiffness
 from grasp_planner.planning.planner import PlanStatus
 import numpy as np
 import pytest
@@ -70,3 +71,25 @@ def test_a_minimum_above_the_bound_is_a_force_infeasible_plan():
                           min_normal_force=1.0).plan(NOW)
     assert result.status is PlanStatus.FORCE_INFEASIBLE and result.grasps == ()
     assert result.reason == 'force_infeasible'
+
+
+def test_grasps_whose_targets_need_a_stiffer_controller_are_published_last():
+    def plan(stiffness):
+        result = planner_with(CANDIDATES, max_input_age=0.0, planning_timeout=60.0,
+                              fingertip_stiffness=stiffness).plan(NOW)
+        assert result.status is PlanStatus.PLANNED and result.has_contact_wrenches
+        needed = [critical_stiffness(g.grasp.positions, g.force.world_forces)
+                  for g in result.grasps]
+        return [g.ranked.contact_indices for g in result.grasps], needed
+
+    ranked, needed = plan(0.0)                  # ranked order (the centre of mass is 0)
+    # Half the stiffness at the median need: the grasps needing less first, in ranked order,
+    # then the others, least need first.
+    limit = float(np.median(needed))
+    stable = [grasp for grasp, k in zip(ranked, needed) if k <= limit]
+    rest = [grasp for _, grasp in sorted((k, i) for i, k in enumerate(needed) if k > limit)]
+    order, published_needs = plan(2.0 * limit)
+    assert order == stable + [ranked[i] for i in rest] != ranked
+    assert published_needs[len(stable):] == sorted(published_needs[len(stable):])
+    # A controller stiff enough for every grasp keeps the ranked order.
+    assert plan(4.0 * max(needed))[0] == ranked

@@ -67,9 +67,10 @@ def test_a_change_of_a_ranking_parameter_ranks_anew(change):
     {'max_combinations': 1000}, {'mesh_candidates': 10}, {'sync_slop': 0.05},
 ])
 def test_a_change_of_another_parameter_keeps_the_ranking(change):
-    planner = planner_with(ring(5))
+    # The publishing order of fingertip_stiffness depends on the forces: ranked order only.
+    planner = planner_with(ring(5), fingertip_stiffness=0.0)
     first = planner.plan(NOW)
-    planner.set_parameters(from_values(change))
+    planner.set_parameters(from_values({**change, 'fingertip_stiffness': 0.0}))
     second = planner.plan(NOW)
     assert second.status is PlanStatus.PLANNED
     assert [g.ranked for g in second.grasps] == [g.ranked for g in first.grasps]

@@ -32,6 +32,7 @@ from grasp_planner.sim.object_set import (
     HULL_TOLERANCE,
     object_set,
     plan_object,
+    RANKED_ONLY,
     run_object,
 )
 from grasp_planner.sim.plan import internal_squeeze, primitive_model, squeezed
@@ -260,10 +261,11 @@ def test_an_unstable_simulation_is_reported_as_dropped(sphere):
 @pytest.mark.parametrize('name', ['cylinder:0.02,0.15', 'box:0.05,0.05,0.15'])
 def test_the_default_targets_hold_where_the_exact_optimum_drops(name):
     # Two objects of the untuned set (docs/simulation.md, section 9), planned as the node
-    # plans with its default parameters: the best grasp's targets hold for 2 s with the
-    # planned friction and with 0.8 x it; the plain exact optimum of the same grasp does not.
+    # plans with its default targets, the best grasp by quality (fingertip_stiffness 0): its
+    # targets hold for 2 s with the planned friction and with 0.8 x it; the plain exact
+    # optimum of the same grasp does not.
     model = object_set()[name]()
-    default = plan_object(name, model)
+    default = plan_object(name, model, RANKED_ONLY)
     exact = plan_object(name, model, EXACT_OPTIMUM)
     assert default.grasps > 0 and default.forces is not None
     np.testing.assert_array_equal(default.grasp.positions, exact.grasp.positions)
@@ -272,6 +274,20 @@ def test_the_default_targets_hold_where_the_exact_optimum_drops(name):
         run = run_object(default, scale)
         assert run.held, (scale, run)
     assert not run_object(exact, 1.0).held
+
+
+def test_the_grasp_stable_in_compliant_fingertips_holds_where_the_best_ranked_turns():
+    # hull:0 of section 9: the best grasp by quality needs a fingertip stiffness close to the
+    # simulated controller's 300 N/m (its squeeze turns the object); the node's default
+    # publishes first a grasp that needs at most half of it, and that one holds.
+    model = object_set()['hull:0']()
+    ranked = plan_object('hull:0', model, RANKED_ONLY)
+    default = plan_object('hull:0', model)
+    assert default.rank > 0 and ranked.rank == 0
+    assert default.stiffness <= 0.5 * SimulationSettings().stiffness < ranked.stiffness
+    assert not run_object(ranked, 1.0).held
+    for scale in (1.0, 0.8):
+        assert run_object(default, scale).held, scale
 
 
 def test_contacts_in_a_cavity_are_off_the_hull_and_on_the_convex_pieces():

@@ -320,6 +320,10 @@ class GraspPlannerParameters:
         'squared forces among those within (1 + this) x the smallest largest force, which is '
         'continuous in the wrench; 0 = the exact optimum (not unique). docs/core.md.',
         bounds=(0.0, 1.0), invalidates=FORCES)
+    fingertip_stiffness: float = parameter(
+        300.0, 'Stiffness [N/m] of the fingertip controller executing the targets: grasps whose '
+        'targets need over half of it to hold stably go after the others (docs/simulation.md, '
+        'section 9); 0 = ranked order only.', bounds=(0.0, 1.0e6))
     hand_type: str = parameter(
         'point_contacts', 'Hand model (docs/hands.md): point_contacts (any combination of '
         'fingers candidates), parallel_jaw (two pads: aperture range, normals near the closing '

@@ -50,6 +50,7 @@ from grasp_planner.core import (
 from grasp_planner.core._typing import ArrayLike
 from grasp_planner.core.mesh import ObjectModel
 from grasp_planner.planning.bandit import BanditSession, GraspBandit
+from grasp_planner.planning.force_targets import stable_first
 from grasp_planner.planning.inputs import (  # noqa: F401 - re-exported
     build_object_model,
     CandidateSet,
@@ -444,7 +445,8 @@ class GraspPlanner(LatestInputs):
                                      f'planning took {elapsed:.3g} s, more than '
                                      f'planning_timeout {params.planning_timeout:g} s',
                                      **extra)
-        order = list(range(len(ranking.grasps)))
+        center = self._center_of_mass if model is None else model.center_of_mass
+        order = stable_first(ranking.grasps, solutions, center, params.fingertip_stiffness)
         if params.bandit_enabled and ranking.grasps:
             try:
                 chosen = self.bandit().choose(ranking.grasps)  # type: ignore[arg-type]

@@ -19,6 +19,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 from grasp_planner.core import load_demo_object, object_model_from_arrays, ObjectModel
 from grasp_planner.core._typing import FloatArray
+from grasp_planner.core.force_stiffness import critical_stiffness
 from grasp_planner.planning.parameters import from_values
 from grasp_planner.planning.planner import GraspPlanner
 from grasp_planner.sim.plan import primitive_model
@@ -26,9 +27,12 @@ from grasp_planner.sim.run import SceneRunner
 from grasp_planner.sim.scene import build_scene, SimulationSettings
 import numpy as np
 
-#: The parameter overrides of the plain exact optimum (the node's targets before issue 16).
+#: The parameter overrides of the plain exact optimum (the node's targets before issue 16),
+#: best grasp by quality alone.
 EXACT_OPTIMUM = {'friction_margin': 0.0, 'min_normal_force': 0.0,
-                 'force_optimum_tolerance': 0.0}
+                 'force_optimum_tolerance': 0.0, 'fingertip_stiffness': 0.0}
+#: The default targets with the best grasp by quality alone (no stability check).
+RANKED_ONLY = {'fingertip_stiffness': 0.0}
 #: Primitives at several aspect ratios (``NAME:SIZES`` of :func:`primitive_model`) [m].
 PRIMITIVE_SPECS = (
     'sphere:0.03', 'sphere:0.045', 'box:0.06,0.06,0.06', 'box:0.04,0.06,0.12',
@@ -36,6 +40,14 @@ PRIMITIVE_SPECS = (
     'cylinder:0.06,0.04', 'capsule:0.02,0.1', 'capsule:0.035,0.05')
 #: Seeds of the convex hulls of random point sets.
 HULL_SEEDS = (0, 1, 2, 3, 4, 5)
+#: The held-out set (:func:`held_out_set`): the primitives of ``scripts/sim_study.py``, six
+#: other aspect ratios, other hull seeds, two other tori (major, minor radius) [m].
+HELD_OUT_PRIMITIVES = (
+    'sphere:0.04', 'box:0.05,0.07,0.1', 'box:0.04,0.04,0.12', 'cylinder:0.03,0.12',
+    'cylinder:0.05,0.06', 'capsule:0.025,0.08', 'sphere:0.025', 'box:0.02,0.06,0.1',
+    'box:0.07,0.07,0.03', 'cylinder:0.025,0.1', 'cylinder:0.05,0.03', 'capsule:0.03,0.12')
+HELD_OUT_SEEDS = (6, 7, 8, 9, 10, 11, 12, 13)
+HELD_OUT_TORI = ((0.035, 0.012), (0.05, 0.02))
 #: A contact deeper than this inside the convex hull [m] is not on the simulated surface.
 HULL_TOLERANCE = 0.001
 #: Sectors of the solids of revolution (their meshes and their convex pieces).
@@ -107,8 +119,8 @@ def collision_parts(name: str) -> Optional[list[FloatArray]]:
         inner = profile[count + 1:][::-1]
         quads = [[outer[i], outer[i + 1], inner[i + 1], inner[i]] for i in range(count)]
         return _revolved_parts(quads, shift)
-    if name == 'torus':
-        major, minor = TORUS_SIZES
+    if name == 'torus' or name.startswith('torus:'):
+        major, minor = _torus_sizes(name)
         circle = 2.0 * np.pi * np.arange(24) / 24
         polygon = [(major + minor * math.cos(t), minor * math.sin(t)) for t in circle]
         return _revolved_parts([polygon], np.zeros(3))
@@ -156,12 +168,20 @@ def _bowl_profile() -> list[tuple[float, float]]:
     return profile
 
 
-def torus() -> ObjectModel:
-    """Return a torus: major radius 4 cm, minor radius 1.5 cm."""
+def torus(name: str = 'torus') -> ObjectModel:
+    """Return a torus: ``torus`` (major radius 4 cm, minor 1.5 cm) or ``torus:MAJOR,MINOR``."""
     import trimesh
 
-    mesh = trimesh.creation.torus(*TORUS_SIZES, major_sections=SECTIONS, minor_sections=24)
-    return _centred(mesh.vertices, mesh.faces, 'torus')
+    mesh = trimesh.creation.torus(*_torus_sizes(name), major_sections=SECTIONS,
+                                  minor_sections=24)
+    return _centred(mesh.vertices, mesh.faces, name)
+
+
+def _torus_sizes(name: str) -> tuple[float, float]:
+    if name == 'torus':
+        return TORUS_SIZES
+    major, minor = (float(v) for v in name.partition(':')[2].split(','))
+    return major, minor
 
 
 def demo_bottle() -> ObjectModel:
@@ -182,6 +202,25 @@ def object_set() -> dict[str, Callable[[], ObjectModel]]:
     return builders
 
 
+def held_out_set() -> dict[str, Callable[[], ObjectModel]]:
+    """
+    Return 22 other objects, for checking a change measured on :func:`object_set`.
+
+    The six primitives of ``scripts/sim_study.py`` (where the target defaults were chosen),
+    six primitives at aspect ratios the set does not have, random hulls of seeds 6 to 13 and
+    two tori of other sizes.
+    """
+    builders: dict[str, Callable[[], ObjectModel]] = {}
+    for spec in HELD_OUT_PRIMITIVES:
+        builders[spec] = (lambda s=spec: primitive_model(s))
+    for seed in HELD_OUT_SEEDS:
+        builders[f'hull:{seed}'] = (lambda s=seed: random_hull(s))
+    for sizes in HELD_OUT_TORI:
+        name = 'torus:' + ','.join(f'{v:g}' for v in sizes)
+        builders[name] = (lambda n=name: torus(n))
+    return builders
+
+
 @dataclass(frozen=True, eq=False)
 class PlannedObject:
     """The best grasp the planner found for an object and its published targets."""
@@ -194,6 +233,8 @@ class PlannedObject:
     max_force: float            # [N] the largest target force (0 when unpublished)
     off_hull: float = 0.0       # [m] the largest depth of a contact inside the simulated solid
     parts: Optional[list[FloatArray]] = None   # convex decomposition (None: the mesh's hull)
+    stiffness: float = math.inf  # [N/m] critical stiffness of the targets (inf: none)
+    rank: int = 0               # the published grasp's place in the quality ranking
 
 
 def plan_object(name: str, model: ObjectModel,
@@ -218,9 +259,12 @@ def plan_object(name: str, model: ObjectModel,
         return PlannedObject(name, model, len(result.grasps), best.grasp, None, 0.0)
     forces = np.array(best.force.world_forces)
     parts = collision_parts(name)
+    rank = sorted(result.grasps, key=lambda g: -g.ranked.score).index(best)
     return PlannedObject(name, model, len(result.grasps), best.grasp, forces,
                          float(best.force.max_contact_force),
-                         hull_depth(model, best.grasp.positions, parts), parts)
+                         hull_depth(model, best.grasp.positions, parts), parts,
+                         critical_stiffness(best.grasp.positions, forces, model.center_of_mass),
+                         rank)
 
 
 def hull_depth(model: ObjectModel, points: FloatArray,

@@ -329,6 +329,7 @@ grasp_planner:
     friction_margin: 0.3
     min_normal_force: 1.0
     force_optimum_tolerance: 0.05
+    fingertip_stiffness: 300.0
     object_mass: 0.5
     max_candidates: 64
     max_grasps: 3
