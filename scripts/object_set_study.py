@@ -27,6 +27,7 @@ from typing import Any, Optional, Sequence
 
 from grasp_planner.planning.parameters import GraspPlannerParameters
 from grasp_planner.sim.object_set import (
+    diagnose,
     EXACT_OPTIMUM,
     held_out_set,
     HULL_TOLERANCE,
@@ -66,6 +67,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--variant', action='append', default=[], type=_variant,
                         help='LABEL=name:value,... extra parameter overrides to measure')
     parser.add_argument('--objects', default='', help='comma-separated subset of the names')
+    parser.add_argument('--diagnose', action='store_true',
+                        help='for each run not held: its targets and two diagnostic runs')
     parser.add_argument('--set', choices=('objects', 'held_out'), default='objects',
                         help='the object set, or the held-out set of other objects')
     args = parser.parse_args(argv)
@@ -126,11 +129,34 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             line += (f' {planned.max_force:.2f}, {planned.rank}, {planned.stiffness:.0f} | '
                      f'{_cell(runs[0])} | {_cell(runs[1])} |')
         print(line)
+    if args.diagnose:
+        _diagnoses(names, results, [label for label, _ in variants if label !=
+                                    'plain exact optimum'], args.duration)
     if args.figure:
         _figure(args.figure, names, results, [label for label, _ in variants[:2]])
         print(f'\nfigure: {args.figure}', file=sys.stderr)
     print(f'({time.perf_counter() - start:.0f} s)', file=sys.stderr)
     return 0
+
+
+def _diagnoses(names: Sequence[str], results: Any, labels: Sequence[str],
+               duration: float) -> None:
+    print('\nThe runs not held, and why (diagnostic runs: no friction creep = the noslip '
+          'solver of MuJoCo; 2 x K = twice the controller stiffness, same damping ratio):\n')
+    print('| targets | object | sim mu / planned | max force / weight | K* [N/m] | largest '
+          'tangential target [N] | largest cone use | run | no friction creep | 2 x K |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for label in labels:
+        for name in names:
+            planned, runs = results[label][name]
+            for scale, run in zip(SCALES, runs):
+                found = None if run.held else diagnose(planned, scale, duration)
+                if found is None:
+                    continue
+                print(f'| {label.split(" (")[0]} | {name} | {scale:g} | '
+                      f'{found.weight_ratio:.2f} | {found.stiffness:.0f} | '
+                      f'{found.tangential:.2f} | {found.cone_use:.2f} | {_cell(run)} | '
+                      f'{_cell(found.no_creep)} | {_cell(found.stiffer)} |')
 
 
 def _figure(path: str, names: Sequence[str], results: Any, labels: Sequence[str]) -> None:

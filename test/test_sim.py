@@ -27,6 +27,7 @@ from grasp_planner.sim import (
 )
 from grasp_planner.sim.object_set import (
     collision_parts,
+    diagnose,
     EXACT_OPTIMUM,
     hull_depth,
     HULL_TOLERANCE,
@@ -288,6 +289,18 @@ def test_the_grasp_stable_in_compliant_fingertips_holds_where_the_best_ranked_tu
     assert not run_object(ranked, 1.0).held
     for scale in (1.0, 0.8):
         assert run_object(default, scale).held, scale
+
+
+def test_the_diagnosis_separates_friction_creep_from_the_controller_stiffness():
+    # hull:0's best grasp by quality tilts 4 deg in 2 s: without MuJoCo's friction creep
+    # (noslip) it holds, and so it does with twice the controller stiffness (K* 292 N/m is
+    # close to 300); its targets use 70 % of the planned cones (the friction margin 0.3).
+    planned = plan_object('hull:0', object_set()['hull:0'](), RANKED_ONLY)
+    found = diagnose(planned, 1.0)
+    assert found.no_creep.held and found.stiffer.held
+    assert found.cone_use == pytest.approx(0.7, abs=1e-3)
+    assert found.stiffness == pytest.approx(planned.stiffness)
+    assert found.weight_ratio > 2.0
 
 
 def test_contacts_in_a_cavity_are_off_the_hull_and_on_the_convex_pieces():

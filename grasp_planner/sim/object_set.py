@@ -309,3 +309,49 @@ def run_object(planned: PlannedObject, friction_scale: float = 1.0,
                                      collision_parts=planned.parts)).run()
     return ObjectRun(bool(result.held), float(result.max_drift), float(result.max_tilt),
                      result.outcome.value)
+
+
+@dataclass(frozen=True, eq=False)
+class Diagnosis:
+    """Why a planned object's run fails: its targets, and two runs that change one cause each."""
+
+    weight_ratio: float       # largest target force / the weight
+    stiffness: float          # [N/m] critical stiffness of the targets
+    tangential: float         # [N] largest tangential target force (the creep grows with it)
+    cone_use: float           # largest |f_t| / (simulated mu f_n) of the targets
+    no_creep: ObjectRun       # the same run with MuJoCo's noslip solver (no friction creep)
+    stiffer: ObjectRun        # the same run with twice the controller stiffness
+
+
+def diagnose(planned: PlannedObject, friction_scale: float = 1.0,
+             duration: float = 2.0) -> Optional[Diagnosis]:
+    """
+    Return what :func:`run_object` depends on for one object, None without targets.
+
+    The two extra runs are diagnostics, not settings: ``no_creep`` removes the creep of
+    MuJoCo's soft friction (its noslip solver, 20 iterations: Coulomb's sticking without the
+    slow slide of docs/simulation.md, section 2), ``stiffer`` doubles ``stiffness`` (and
+    ``damping``, the same damping ratio), a controller stiff enough for a larger squeeze.
+    """
+    if planned.forces is None:
+        return None
+    forces = planned.forces
+    normals = planned.grasp.normals
+    normal = np.einsum('ij,ij->i', forces, normals)
+    tangential = np.linalg.norm(forces - normal[:, None] * normals, axis=1)
+    mu = np.array([c.friction for c in planned.grasp.contacts]) * friction_scale
+    weight = planned.model.mass * 9.80665
+    base = SimulationSettings(duration=duration, friction_scale=friction_scale)
+    runs = []
+    for settings, noslip in ((base, 20), (SimulationSettings(
+            duration=duration, friction_scale=friction_scale, stiffness=2.0 * base.stiffness,
+            damping=math.sqrt(2.0) * base.damping), 0)):
+        runner = SceneRunner(build_scene(planned.model, planned.grasp, forces,
+                                         settings=settings, collision_parts=planned.parts))
+        runner.model.opt.noslip_iterations = noslip
+        result = runner.run()
+        runs.append(ObjectRun(bool(result.held), float(result.max_drift),
+                              float(result.max_tilt), result.outcome.value))
+    use = tangential / np.maximum(mu * normal, 1e-12)
+    return Diagnosis(planned.max_force / weight, planned.stiffness, float(np.max(tangential)),
+                     float(np.max(use)), runs[0], runs[1])
