@@ -20,6 +20,7 @@ from typing import Any, Sequence
 from grasp_planner.core._typing import ArrayLike
 from grasp_planner.core.force_stiffness import critical_stiffness
 from grasp_planner.core.forces import ForceSolution
+import numpy as np
 
 #: A grasp is stable enough when its critical stiffness is at most this share of the
 #: controller's stiffness (a safety factor of 2, as the friction margin is one for friction).
@@ -35,9 +36,10 @@ def target_options(params: Any) -> dict[str, float]:
 
 def grasp_critical_stiffness(grasp: Any, solution: ForceSolution,
                              center_of_mass: ArrayLike) -> float:
-    """Return the critical stiffness [N/m] of a grasp's targets (inf without targets)."""
-    if not solution.ok or grasp.dim != 3:
-        return math.inf
+    """Return the critical stiffness [N/m] of a grasp's targets (inf without usable ones)."""
+    forces = np.asarray(solution.world_forces)
+    if not solution.ok or grasp.dim != 3 or not np.all(np.isfinite(forces)):
+        return math.inf   # a non-finite solution is refused before publishing, not here
     return critical_stiffness(grasp.positions, solution.world_forces, center_of_mass)
 
 
