@@ -285,6 +285,9 @@ def plan_through_node(model: ObjectModel, candidates: list[Contact],
         Parameter('max_combinations', value=settings.max_combinations),
         Parameter('planning_timeout', value=settings.node_planning_timeout),
         Parameter('max_input_age', value=settings.wait + 10.0),
+        # The demo shows the quality ranking: its table and figures are in ranked order
+        # (the node's default publishes grasps whose targets are stable first, simulation.md 9).
+        Parameter('fingertip_stiffness', value=0.0),
     ]
     executor = GraspPlannerExecutor(context=context)
     node = GraspPlannerNode(context=context, parameter_overrides=overrides)
