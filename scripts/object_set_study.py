@@ -2,15 +2,18 @@
 """
 Simulate the node's default targets on objects no one tuned for (docs/simulation.md, 9).
 
-The 22 objects of :mod:`grasp_planner.sim.object_set`, each planned by the ROS-free planner with
-the node's default parameters, the best grasp's published targets simulated for 2 s with the
-simulated friction equal to the planned one and 0.8 x it; the same for the plain exact optimum
-(friction margin, minimum normal force and optimum tolerance all 0). Prints the markdown tables
-of docs/simulation.md and writes the figure.
+The 22 objects of :mod:`grasp_planner.sim.object_set` (or, with ``--set held_out``, the 22 of
+its held-out set), each planned by the ROS-free planner with the node's default parameters,
+the best grasp's published targets simulated for 2 s with the simulated friction equal to the
+planned one and 0.8 x it; the same with the best grasp by quality alone (fingertip_stiffness
+0) and for the plain exact optimum (friction margin, minimum normal force, optimum tolerance
+and fingertip_stiffness all 0). Prints the markdown tables of docs/simulation.md and writes
+the figure.
 
 Usage (from the repository root)::
 
     .venv/bin/python scripts/object_set_study.py [--figure docs/figures/simulation/object_set.png]
+    .venv/bin/python scripts/object_set_study.py --set held_out
     .venv/bin/python scripts/object_set_study.py --variant margin0.4=friction_margin:0.4
 """
 
@@ -24,12 +27,15 @@ from typing import Any, Optional, Sequence
 
 from grasp_planner.planning.parameters import GraspPlannerParameters
 from grasp_planner.sim.object_set import (
+    diagnose,
     EXACT_OPTIMUM,
+    held_out_set,
     HULL_TOLERANCE,
     object_set,
     ObjectRun,
     plan_object,
     PlannedObject,
+    RANKED_ONLY,
     run_object,
 )
 import numpy as np
@@ -61,6 +67,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--variant', action='append', default=[], type=_variant,
                         help='LABEL=name:value,... extra parameter overrides to measure')
     parser.add_argument('--objects', default='', help='comma-separated subset of the names')
+    parser.add_argument('--diagnose', action='store_true',
+                        help='for each run not held: its targets and two diagnostic runs')
+    parser.add_argument('--set', choices=('objects', 'held_out'), default='objects',
+                        help='the object set, or the held-out set of other objects')
     args = parser.parse_args(argv)
     start = time.perf_counter()
     defaults = GraspPlannerParameters()
@@ -68,8 +78,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                      f'{defaults.min_normal_force:g} N, tolerance '
                      f'{defaults.force_optimum_tolerance:g})')
     variants: list[tuple[str, dict[str, Any]]] = [
-        (default_label, {}), ('plain exact optimum', dict(EXACT_OPTIMUM))] + args.variant
-    builders = object_set()
+        (default_label, {}), ('plain exact optimum', dict(EXACT_OPTIMUM)),
+        ('node defaults, best grasp by quality only', dict(RANKED_ONLY))] + args.variant
+    builders = object_set() if args.set == 'objects' else held_out_set()
     names = [n for n in builders if not args.objects or n in args.objects.split(',')]
     models = {name: builders[name]() for name in names}
     results: dict[str, dict[str, tuple[PlannedObject, list[ObjectRun]]]] = {}
@@ -101,12 +112,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f'({100.0 * held[0] / max(count, 1):.0f} %) | {held[1]}/{count} '
               f'({100.0 * held[1] / max(count, 1):.0f} %) | {held_convex[0]}/{len(convex)} / '
               f'{held_convex[1]}/{len(convex)} | {cost} |')
-    print('\nPer object (H = held, . = not; largest drift and tilt), mass and the largest target '
-          'force:\n')
+    print('\nPer object (H = held, . = not; largest drift and tilt), mass, the largest target '
+          'force, the place of the published grasp in the quality ranking (0 = best) and the '
+          'critical stiffness K* of its targets:\n')
     header = '| object | mass [kg] | contact depth in the hull [mm] |'
     for label, _ in variants:
         short = label.split(' (')[0]
-        header += f' {short}: max force [N] | sim mu = planned | 0.8 x |'
+        header += f' {short}: max force [N], rank, K* [N/m] | sim mu = planned | 0.8 x |'
     print(header)
     print('|---' * (3 + 3 * len(variants)) + '|')
     for name in names:
@@ -114,13 +126,37 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         line = f'| {name} | {models[name].mass:.3f} | {depth:.1f} |'
         for label, _ in variants:
             planned, runs = results[label][name]
-            line += f' {planned.max_force:.2f} | {_cell(runs[0])} | {_cell(runs[1])} |'
+            line += (f' {planned.max_force:.2f}, {planned.rank}, {planned.stiffness:.0f} | '
+                     f'{_cell(runs[0])} | {_cell(runs[1])} |')
         print(line)
+    if args.diagnose:
+        _diagnoses(names, results, [label for label, _ in variants if label !=
+                                    'plain exact optimum'], args.duration)
     if args.figure:
         _figure(args.figure, names, results, [label for label, _ in variants[:2]])
         print(f'\nfigure: {args.figure}', file=sys.stderr)
     print(f'({time.perf_counter() - start:.0f} s)', file=sys.stderr)
     return 0
+
+
+def _diagnoses(names: Sequence[str], results: Any, labels: Sequence[str],
+               duration: float) -> None:
+    print('\nThe runs not held, and why (diagnostic runs: no friction creep = the noslip '
+          'solver of MuJoCo; 2 x K = twice the controller stiffness, same damping ratio):\n')
+    print('| targets | object | sim mu / planned | max force / weight | K* [N/m] | largest '
+          'tangential target [N] | largest cone use | run | no friction creep | 2 x K |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for label in labels:
+        for name in names:
+            planned, runs = results[label][name]
+            for scale, run in zip(SCALES, runs):
+                found = None if run.held else diagnose(planned, scale, duration)
+                if found is None:
+                    continue
+                print(f'| {label.split(" (")[0]} | {name} | {scale:g} | '
+                      f'{found.weight_ratio:.2f} | {found.stiffness:.0f} | '
+                      f'{found.tangential:.2f} | {found.cone_use:.2f} | {_cell(run)} | '
+                      f'{_cell(found.no_creep)} | {_cell(found.stiffer)} |')
 
 
 def _figure(path: str, names: Sequence[str], results: Any, labels: Sequence[str]) -> None:
