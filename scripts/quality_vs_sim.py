@@ -20,11 +20,18 @@ median disturbance" (margin >= the median margin of the grasps). The per-grasp r
 ``--csv`` when given. ``--friction-margin``, ``--min-normal-force`` and ``--sim-friction-scale``
 change the targets and the simulated friction as in scripts/sim_study.py.
 
+``--objects set`` takes the 22 objects of grasp_planner.sim.object_set instead of the six
+primitives (non-convex ones collide as their convex pieces there; a grasp with a contact more
+than ``--max-depth`` inside the simulated solid, in a cavity the fingertip cannot reach, is left
+out and counted).
+
 Usage (from the repository root)::
 
     .venv/bin/python scripts/quality_vs_sim.py [--grasps 5] [--samples 50] [--csv out.csv]
     .venv/bin/python scripts/quality_vs_sim.py --friction-margin 0.2 --min-normal-force 1 \
         --sim-friction-scale 0.8
+    .venv/bin/python scripts/quality_vs_sim.py --objects set --grasps 10 \
+        --friction-margin 0.3 --min-normal-force 1 --optimum-tolerance 0.05
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ from grasp_planner.core import (
     Uncertainty,
 )
 from grasp_planner.sim import disturbance_test, SceneRunner, SimulationSettings
+from grasp_planner.sim.object_set import collision_parts, hull_depth, object_set
 from grasp_planner.sim.plan import plan_targets, primitive_model
 from grasp_planner.sim.scene import build_scene
 import numpy as np
@@ -105,16 +113,31 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='plan the targets with (1 - M) mu')
     parser.add_argument('--min-normal-force', type=float, default=0.0,
                         help='every normal force at least this [N]')
+    parser.add_argument('--optimum-tolerance', type=float, default=0.0,
+                        help='the unique target within (1 + T) of the min-max optimum')
     parser.add_argument('--sim-friction-scale', type=float, default=1.0,
                         help='simulated mu / planned mu')
+    parser.add_argument('--objects', choices=('primitives', 'set'), default='primitives',
+                        help='the six primitives or the 22 objects of the object set')
+    parser.add_argument('--max-depth', type=float, default=0.001,
+                        help='leave out grasps with a contact deeper inside the simulated '
+                        'solid [m]')
     parser.add_argument('--csv', help='write the per-grasp rows here')
     args = parser.parse_args(argv)
     start = time.perf_counter()
     rows = []
-    for spec in OBJECTS:
-        model = primitive_model(spec)
+    unreachable = 0
+    builders = ({spec: (lambda s=spec: primitive_model(s)) for spec in OBJECTS}
+                if args.objects == 'primitives' else object_set())
+    for spec, build in builders.items():
+        model = build()
+        parts = collision_parts(spec) if args.objects == 'set' else None
         for target in plan_targets(model, 3, args.candidates, args.seed, FRICTION,
-                                   args.grasps, args.friction_margin, args.min_normal_force):
+                                   args.grasps, args.friction_margin, args.min_normal_force,
+                                   optimum_tolerance=args.optimum_tolerance):
+            if hull_depth(model, target.grasp.positions, parts) > args.max_depth:
+                unreachable += 1
+                continue
             quality = evaluate_grasp(target.grasp)
             plain = robust_quality(target.grasp, UNCERTAINTY, args.samples, args.seed)
             landed = robust_quality_with_model(model, target.grasp, UNCERTAINTY, args.samples,
@@ -124,7 +147,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             held, margin = False, 0.0
             if target.feasible:
                 runner = SceneRunner(build_scene(model, target.grasp, target.forces,
-                                                 settings=settings))
+                                                 settings=settings, collision_parts=parts))
                 held = runner.run().held
                 if held:
                     margin = disturbance_test(runner, args.rate, args.max_magnitude).margin
@@ -147,10 +170,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     margins = [r['margin'] for r in rows]
     median = float(np.median(margins))
     survives = [m >= median for m in margins]
-    print(f'{len(OBJECTS)} objects x best {args.grasps} grasps of {args.candidates} candidates '
-          f'(seed {args.seed}) = {len(rows)} grasps, mu {FRICTION}; targets: min-max with '
-          f'friction margin {args.friction_margin:g}, min normal force '
-          f'{args.min_normal_force:g} N; simulated mu x {args.sim_friction_scale:g}, '
+    print(f'{len(builders)} objects x best {args.grasps} grasps of {args.candidates} '
+          f'candidates (seed {args.seed}) = {len(rows)} grasps ({unreachable} left out: a '
+          f'contact deeper than {args.max_depth:g} m inside the simulated solid), mu '
+          f'{FRICTION}; targets: min-max with friction margin {args.friction_margin:g}, min '
+          f'normal force {args.min_normal_force:g} N, optimum tolerance '
+          f'{args.optimum_tolerance:g}; simulated mu x {args.sim_friction_scale:g}, '
           f'{args.duration:g} s; held {sum(held)}/{len(rows)}, margin >= median '
           f'({median:.2f} N) {sum(survives)}/{len(rows)}; {args.samples} noise samples per '
           'grasp.\n')
