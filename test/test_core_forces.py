@@ -777,6 +777,22 @@ def test_the_kernel_is_cached_only_while_its_cone_operations_are_the_recorded_fi
     assert not _socp_ipm._cones_recorded()
 
 
+def test_a_solution_built_without_init_equals_the_dataclass_built_one():
+    from grasp_planner.core._force_problem import _built_solution, _SOLUTION_FIELDS
+
+    # The interior point backend fills ForceSolution's dictionary by keyword: every field
+    # once, nothing else, the values where the constructor puts them.
+    values = (SolveStatus.OPTIMAL, np.ones((2, 3)), np.zeros(2), np.full((2, 3), 2.0),
+              np.full((2, 3), 3.0), 1.5, 1e-9, 7, 2e-5, 'interior_point')
+    built = _built_solution(*values)
+    expected = ForceSolution(*values)
+    assert type(built) is ForceSolution
+    assert tuple(vars(built)) == _SOLUTION_FIELDS
+    for name in _SOLUTION_FIELDS:
+        assert getattr(built, name) is getattr(expected, name)
+    assert built.ok and built.max_contact_force == expected.max_contact_force
+
+
 def test_load_force_kernel_reports_an_unavailable_kernel(monkeypatch):
     kernel = forces._InteriorPointKernel()
 

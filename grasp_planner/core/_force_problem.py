@@ -155,21 +155,28 @@ def _check_grasp(grasp: Grasp) -> Grasp:
 _FLOAT64 = np.dtype(np.float64)
 
 
-#: ForceSolution's fields in the order of its constructor, for :func:`_built_solution`.
+#: ForceSolution's fields in the order of its constructor (:func:`_built_solution` sets them).
 _SOLUTION_FIELDS = tuple(field.name for field in dataclasses.fields(ForceSolution))
 _new_object = object.__new__
 
 
-def _built_solution(*values: Any) -> ForceSolution:
+def _built_solution(status: SolveStatus, forces: FloatArray, torsion: FloatArray,
+                    world_forces: FloatArray, world_torsion: FloatArray, objective: float,
+                    residual: float, iterations: int, solve_time: float,
+                    solver: str) -> ForceSolution:
     """
-    Return ``ForceSolution(*values)`` (every field given, in order) without its ``__init__``.
+    Return ``ForceSolution(...)`` of these values (every field, in order) without its ``__init__``.
 
     A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``, about as
     long as a repeated solve's own Python code; ForceSolution has no ``__post_init__``, so
-    filling the instance's dictionary gives the same object.
+    filling the instance's dictionary gives the same object (test_core_forces checks that the
+    keywords here are the fields).
     """
     solution = _new_object(ForceSolution)
-    solution.__dict__.update(zip(_SOLUTION_FIELDS, values))
+    solution.__dict__.update(
+        status=status, forces=forces, torsion=torsion, world_forces=world_forces,
+        world_torsion=world_torsion, objective=objective, residual=residual,
+        iterations=iterations, solve_time=solve_time, solver=solver)
     return solution
 
 

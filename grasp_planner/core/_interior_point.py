@@ -363,7 +363,8 @@ class InteriorPointBackend(ForceBackend):
         count = self._count
         out.setflags(write=False)
         blocks = out[:9 * count].reshape(3, count, 3)
-        objective, residual = out[10 * count:].tolist()
+        objective = out.item(10 * count)
+        residual = out.item(10 * count + 1)
         return _built_solution(
             SolveStatus.OPTIMAL, blocks[0], out[9 * count:10 * count], blocks[1], blocks[2],
             objective, residual, int(iterations), time.perf_counter() - start,

@@ -277,7 +277,7 @@ def _interior_point(g, h, c, p, quadratic, constant, nl, off, max_iterations, to
                 sigma = (1.0 - min(1.0, step)) ** 3
         if not np.isfinite(step):
             return fallback, iteration
-        step = min(1.0, 0.99 * step)
+        step = min(1.0, 0.98 * step)
         _apply(w, eta, nl, off, ds_scaled, ds, False)
         _apply(w, eta, nl, off, dz_scaled, dz, True)
         for i in range(n):
