@@ -353,6 +353,7 @@ def _newton(stacked: FloatArray, direction: FloatArray, scales: FloatArray,
         tau = relative * scales[keep]
         value, gradient, hessian, _ = _smoothed(wrenches, u, tau)
         trust = radius[keep]
+        scale = scales[keep]
         for _ in range(NEWTON_STEPS):
             projector = identity - u[:, :, None] * u[:, None, :]
             radial = np.sum(gradient * u, axis=1)
@@ -361,7 +362,7 @@ def _newton(stacked: FloatArray, direction: FloatArray, scales: FloatArray,
             curvature = (projector @ hessian @ projector - radial[:, None, None] * projector
                          + u[:, :, None] * u[:, None, :])
             eigenvalues, vectors = np.linalg.eigh(curvature)
-            eigenvalues = np.maximum(np.abs(eigenvalues), 1e-3 * scales[keep][:, None])
+            eigenvalues = np.maximum(np.abs(eigenvalues), 1e-3 * scale[:, None])
             coordinates = np.einsum('cnk,cn->ck', vectors, tangent) / eigenvalues
             step = -np.einsum('cnk,ck->cn', vectors, coordinates)
             length = np.linalg.norm(step, axis=1)
@@ -375,10 +376,20 @@ def _newton(stacked: FloatArray, direction: FloatArray, scales: FloatArray,
             gradient = np.where(better[:, None], new_gradient, gradient)
             hessian = np.where(better[:, None, None], new_hessian, hessian)
             trust = np.where(better, np.minimum(2.0 * trust, 0.5), 0.3 * trust)
+            # A row whose bound reached its floor is done (for every temperature): the
+            # others go on alone, so that rows pruned after a step or two cost no more.
+            still = best[keep] > floor[keep]
+            if not np.all(still):
+                keep = keep[still]
+                if keep.size == 0:
+                    break
+                wrenches, u, tau, scale, trust = (wrenches[still], u[still], tau[still],
+                                                  scale[still], trust[still])
+                value, gradient, hessian = value[still], gradient[still], hessian[still]
+        if keep.size == 0:
+            break
         direction[keep] = u
         radius[keep] = trust
-        still = best[keep] > floor[keep]
-        keep = keep[still]
     return best
 
 

@@ -31,6 +31,8 @@ import numpy as np
 
 #: Combinations refined together (vectorized Newton iterations).
 REFINE_BATCH = 256
+#: Refined combinations refined further together while no cut exists (the seeding of the cut).
+SEED_BATCH = 16
 #: The pool of undecided combinations is shrunk once it grows beyond this many rows.
 POOL_LIMIT = 1 << 17
 #: Starting directions of the first refinement, and of the second (more local minima).
@@ -364,12 +366,21 @@ def _process(context: WrenchBlocks, pool: _Pool, metric: QualityMetric,
             return
         if until_cut and ranking.threshold > -math.inf:
             return
+        seeding = ranking.threshold == -math.inf
+        if seeding:
+            # No cut yet: the best refined rows go on to their exact evaluation before the
+            # unrefined ones are refined, so that a cut exists early and prunes the
+            # refinement of the others (any exact results give a valid cut).
+            refined = live[pool.stages[live] >= REFINED]
+            if refined.shape[0]:
+                live = refined
         top = int(live[np.argmax(pool.keys[live])])
         stage = int(pool.stages[top])
         if stage < REFINED_MORE:
+            batch = SEED_BATCH if seeding and stage == REFINED else REFINE_BATCH
             same = live[pool.stages[live] == stage]
-            if same.shape[0] > REFINE_BATCH:
-                best = np.argpartition(-pool.keys[same], REFINE_BATCH - 1)[:REFINE_BATCH]
+            if same.shape[0] > batch:
+                best = np.argpartition(-pool.keys[same], batch - 1)[:batch]
                 same = same[best]
             _refine(context, pool, same, metric, ranking.threshold, stage)
             if stage == INITIAL:
