@@ -392,6 +392,47 @@ def test_bounds_hold_against_the_exact_metrics(dim, model, fingers, seed):
     assert certified > 0
 
 
+@pytest.mark.parametrize('dim, fingers, seed', [(3, 3, 44), (3, 4, 45), (2, 3, 46)])
+def test_direction_masks_pass_exactly_the_rows_whose_fixed_bound_reaches_the_level(
+        dim, fingers, seed):
+    candidates, center = random_candidates(12, seed, dim)
+    context = search_bounds.wrench_blocks(candidates, center, 4, 2.0)
+    combos = np.array(list(itertools.combinations(range(12), fingers)))
+    # The fixed-direction bound, from the support table directly.
+    fixed = np.min(np.max(context.support[combos], axis=1), axis=1)
+    masks = search_bounds.DirectionMasks(context)
+    levels = np.quantile(fixed, [0.0, 0.1, 0.5, 0.9, 1.0])
+    for level in list(levels) + [-1.0, fixed.max() + 1.0]:
+        np.testing.assert_array_equal(masks.passing(combos, level, False), fixed >= level)
+        np.testing.assert_array_equal(masks.passing(combos, level, True), fixed > level)
+    # A row the masks drop has an initial bound below the level, and so a pruning key below
+    # the cut the level was derived from.
+    bounds, _ = search_bounds.initial_bounds(context, combos)
+    level = float(np.median(fixed))
+    assert np.all(bounds[~masks.passing(combos, level, False)] < level)
+    norms = np.linalg.norm(context.blocks, axis=2).max(axis=1)
+    assert masks.smallest_scale == norms.min() and masks.largest_scale == norms.max()
+
+
+def test_refinement_stops_at_the_floor_and_stays_a_valid_bound():
+    candidates, center = random_candidates(10, 47)
+    context = search_bounds.wrench_blocks(candidates, center, 4, 2.0)
+    combos = np.array(list(itertools.combinations(range(10), 3)))
+    bounds, starts = search_bounds.initial_bounds(context, combos, starts=1)
+    stacked = context.gather(combos)
+    scales = search_bounds.wrench_scales(stacked)
+    free = search_bounds.refine_bounds(stacked, starts, scales, np.full(len(combos), -np.inf))
+    floor = np.full(len(combos), float(np.median(free)))
+    stopped = search_bounds.refine_bounds(stacked, starts, scales, floor)
+    # Stopping early never lowers a bound below what running on finds, and a row stops only
+    # once at its floor: a row whose full run stays above the floor runs in full.
+    assert np.all(stopped >= free - 1e-12)
+    above = free > floor
+    np.testing.assert_allclose(stopped[above], free[above], rtol=1e-12, atol=1e-15)
+    assert np.all(stopped[~above] <= floor[~above])
+    assert np.any(stopped[~above] > free[~above])
+
+
 def test_should_stop_cancels_the_search_between_chunks_and_evaluations():
     candidates = _ring_for_stop(10)
     calls = []

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import itertools
-from typing import Sequence
+from typing import Optional, Sequence
 
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Contact
@@ -186,6 +186,47 @@ def _pair_directions(blocks: FloatArray) -> tuple[FloatArray, FloatArray]:
         support[a, b] = both
         support[b, a] = both
     return directions, support
+
+
+class DirectionMasks:
+    """
+    The fixed-direction bound of whole chunks at a level, as a bit test per combination.
+
+    Bit ``d`` of candidate ``c``'s mask is set when its support on fixed direction ``d`` is
+    below the level (``support[c, d] < level``, or ``<=`` with ``inclusive``). A combination
+    whose members' masks share a bit has ``H_S(d)`` below the level there (``H_S(d)`` is the
+    largest of its members' supports), so its fixed-direction bound, and the bound of
+    :func:`initial_bounds`, are below it: :meth:`passing` finds those combinations at a cost
+    of a few integer operations per row instead of the bounds' table gathers.
+    """
+
+    def __init__(self, context: WrenchBlocks) -> None:
+        norms = np.sqrt(np.max(np.einsum('cmn,cmn->cm', context.blocks, context.blocks),
+                               axis=1))
+        #: The smallest and largest R of a single candidate: R_S of a combination lies
+        #: between them (it is the largest of its members').
+        self.smallest_scale = float(np.min(norms))
+        self.largest_scale = float(np.max(norms))
+        self._support = context.support
+        words = -(-context.support.shape[1] // 64)
+        self._bits = np.zeros((context.support.shape[0], 64 * words), dtype=bool)
+        self._weights = np.left_shift(np.uint64(1), np.arange(64, dtype=np.uint64))
+        self._masks = np.zeros((context.support.shape[0], words), dtype=np.uint64)
+        self._level: Optional[tuple[float, bool]] = None
+
+    def passing(self, combos: IntArray, level: float, inclusive: bool) -> IntArray:
+        """Return the ``(C,)`` bool mask of the rows whose fixed-direction bound may reach it."""
+        if self._level != (level, inclusive):
+            count = self._support.shape[1]
+            below = (self._support <= level) if inclusive else (self._support < level)
+            self._bits[:, :count] = below
+            self._masks = np.sum(self._bits.reshape(self._bits.shape[0], -1, 64)
+                                 * self._weights, axis=2, dtype=np.uint64)
+            self._level = (level, inclusive)
+        shared = self._masks[combos[:, 0]].copy()
+        for position in range(1, combos.shape[1]):
+            shared &= self._masks[combos[:, position]]
+        return np.asarray(~np.any(shared != 0, axis=1), dtype=bool)
 
 
 def total_counts(context: WrenchBlocks, combos: IntArray) -> IntArray:

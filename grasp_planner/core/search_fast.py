@@ -17,10 +17,12 @@ from typing import Any, Callable, Generic, Iterable, Iterator, Optional, TypeVar
 
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.metrics import get_metric, NO_BOUND, QualityMetric
+from grasp_planner.core.metrics.epsilon import EpsilonMetric
 from grasp_planner.core.ordering import ranked_order, tie_threshold
 from grasp_planner.core.quality import DEFAULT_TOLERANCES
 from grasp_planner.core.search_bounds import (
     CHUNK_ROWS,
+    DirectionMasks,
     initial_bounds,
     refine_bounds,
     total_counts,
@@ -305,6 +307,7 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
     """
     metric = get_metric(metric)
     dim = context.wrench_dim
+    masks = DirectionMasks(context)
     pool: Optional[_Pool] = None
     ranking: _Ranking[Payload] = _Ranking(max_grasps)
     counters = {'combinations': 0, 'rejected_count': 0, 'rejected_initial': 0,
@@ -319,6 +322,12 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
         enough = total_counts(context, chunk) >= dim + 1
         counters['rejected_count'] += int(np.count_nonzero(~enough))
         chunk = chunk[enough]
+        if chunk.shape[0] == 0:
+            continue
+        # The fixed directions first, on bit masks: what they prune needs no other bound.
+        passed = masks.passing(chunk, *_mask_level(masks, metric, ranking.threshold))
+        counters['rejected_initial'] += int(np.count_nonzero(~passed))
+        chunk = chunk[passed]
         if chunk.shape[0] == 0:
             continue
         bounds, _ = initial_bounds(context, chunk)
@@ -340,6 +349,25 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
     order = ranked_order([(item[0],) for item in results], keys)
     ranked = [results[i] for i in order[:max_grasps]]
     return SearchOutcome(ranked, SearchStats(**counters))
+
+
+def _mask_level(masks: DirectionMasks, metric: QualityMetric,
+                threshold: float) -> tuple[float, bool]:
+    """
+    Return the level under which a fixed-direction support value drops a combination.
+
+    A combination whose fixed-direction bound B satisfies ``B <= CERTIFICATE_LEVEL R_S`` is
+    certified non-closure, and for epsilon one with ``B + BOUND_SLACK R_S < threshold`` is
+    under the cut: with R_S between the single candidates' smallest and largest R, the level
+    ``CERTIFICATE_LEVEL R_min`` (inclusive) and ``threshold - BOUND_SLACK R_max`` (strict)
+    imply them, whatever the combination (a relative 1e-12 covers the roundoff of R).
+    """
+    certificate = CERTIFICATE_LEVEL * masks.smallest_scale * (1.0 - 1e-12)
+    if isinstance(metric, EpsilonMetric) and threshold > -math.inf:
+        cut = threshold - BOUND_SLACK * masks.largest_scale * (1.0 + 1e-12)
+        if cut > certificate:
+            return cut, False
+    return certificate, True
 
 
 def _keys(metric: QualityMetric, bounds: FloatArray, stacked: FloatArray,
