@@ -32,9 +32,11 @@ from grasp_planner.core.search_bounds import (
 import numpy as np
 
 #: Combinations refined together (vectorized Newton iterations).
-REFINE_BATCH = 256
+REFINE_BATCH = 1024
 #: Refined combinations refined further together while no cut exists (the seeding of the cut).
 SEED_BATCH = 16
+#: Unrefined combinations refined together while no cut exists (without a cut to stop at).
+SEED_FIRST_BATCH = 128
 #: The pool of undecided combinations is shrunk once it grows beyond this many rows.
 POOL_LIMIT = 1 << 17
 #: Starting directions of the first refinement, and of the second (more local minima).
@@ -405,7 +407,8 @@ def _process(context: WrenchBlocks, pool: _Pool, metric: QualityMetric,
         top = int(live[np.argmax(pool.keys[live])])
         stage = int(pool.stages[top])
         if stage < REFINED_MORE:
-            batch = SEED_BATCH if seeding and stage == REFINED else REFINE_BATCH
+            batch = REFINE_BATCH if not seeding else SEED_BATCH if stage == REFINED else (
+                SEED_FIRST_BATCH)
             same = live[pool.stages[live] == stage]
             if same.shape[0] > batch:
                 best = np.argpartition(-pool.keys[same], batch - 1)[:batch]
