@@ -36,7 +36,7 @@ REFINE_BATCH = 1024
 #: Refined combinations refined further together while no cut exists (the seeding of the cut).
 SEED_BATCH = 16
 #: Unrefined combinations refined together while no cut exists (without a cut to stop at).
-SEED_FIRST_BATCH = 128
+SEED_FIRST_BATCH = 256
 #: The pool of undecided combinations is shrunk once it grows beyond this many rows.
 POOL_LIMIT = 1 << 17
 #: Starting directions of the first refinement, and of the second (more local minima).
