@@ -156,7 +156,7 @@ def solver_paths():
 
     def fallback(grasp, objective, bound):
         built = ForceOptimizer(grasp, objective, bound)
-        built._kernel = AlwaysUndecided()
+        built._backend._kernel = AlwaysUndecided()
         return built.solve
 
     return {

@@ -330,6 +330,7 @@ class InteriorPointBackend(ForceBackend):
         super().__init__(problem)
         self._fallback = ClarabelBackend(problem, eager=False)
         self._delegated = problem.min_normal_force > 0.0 or problem.secondary is not None
+        self._kernel: Any = None
         if self._delegated:
             return
         self._data = _reduced_problem(problem.socp, problem.layout, problem.objective,
@@ -337,25 +338,27 @@ class InteriorPointBackend(ForceBackend):
         self._floats, self._ints = self._data
         self._count = problem.layout.num_contacts
         self._output_size = 10 * self._count + 2
-        self._kernel: Any = _KERNEL.wait() if self.waits else _KERNEL.get()
+        self._kernel = _KERNEL.wait() if self.waits else _KERNEL.get()
 
     def solve(self, target: FloatArray, start: float) -> ForceSolution:
         """Run the kernel (once it is loaded); Clarabel answers what it does not decide."""
-        if self._delegated:
-            return self._fallback.solve(target, start)
-        if self._kernel is None:
-            self._kernel = _KERNEL.get()
-        if self._kernel is not None:
-            out = np.empty(self._output_size)
-            status, iterations = self._kernel(self._floats, self._ints,
-                                              np.ascontiguousarray(target), out)
-            if status == 0:
-                return self._solution(out, iterations, start)
-            if status == 1:
-                return _make_solution(self.problem.layout, self.problem.objective,
-                                      SolveStatus.INFEASIBLE, None, target, iterations,
-                                      time.perf_counter() - start, 'interior_point')
-            self.fallbacks += 1
+        kernel = self._kernel
+        if kernel is None:
+            # Delegated problems never run the kernel; 'auto' looks for it until it is loaded.
+            if not self._delegated:
+                kernel = self._kernel = _KERNEL.get()
+            if kernel is None:
+                return self._fallback.solve(target, start)
+        out = np.empty(self._output_size)
+        status, iterations = kernel(self._floats, self._ints, np.ascontiguousarray(target),
+                                    out)
+        if status == 0:
+            return self._solution(out, iterations, start)
+        if status == 1:
+            return _make_solution(self.problem.layout, self.problem.objective,
+                                  SolveStatus.INFEASIBLE, None, target, iterations,
+                                  time.perf_counter() - start, 'interior_point')
+        self.fallbacks += 1
         return self._fallback.solve(target, start)
 
     def _solution(self, out: FloatArray, iterations: int, start: float) -> ForceSolution:

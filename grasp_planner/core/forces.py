@@ -248,6 +248,9 @@ class ForceOptimizer:
         self._problem = force_problem(grasp, objective, max_normal_force, cone_edges,
                                       friction_margin, min_normal_force, optimum_tolerance)
         self._backend = BACKENDS[self._solver_choice](self._problem)
+        # Read once: solve is the repeated call.
+        self._wrench_dim = self._problem.wrench_dim
+        self._backend_solve = self._backend.solve
 
     @property
     def grasp(self) -> Grasp:
@@ -303,8 +306,8 @@ class ForceOptimizer:
             when Clarabel raises.
 
         """
-        target = _check_wrench(wrench, self._problem.wrench_dim)
-        return self._backend.solve(target, time.perf_counter())
+        target = _check_wrench(wrench, self._wrench_dim)
+        return self._backend_solve(target, time.perf_counter())
 
 
 def optimize_forces(grasp: Grasp, wrench: ArrayLike,
