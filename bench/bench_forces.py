@@ -49,6 +49,8 @@ CONTACT_COUNTS = (3, 4, 5)
 #: Target 2: median per call for k = 4 and the speed-up over the cvxpy Parameter re-solve.
 TARGET_MICROSECONDS = 100.0
 TARGET_RATIO = 25.0
+#: Issue 18, target 5: median per call for k = 4 [us] (optimum within 1e-6 as well).
+ROUND_2_MICROSECONDS = 40.0
 
 
 def block_median_times(functions: Sequence[Callable[[Any], Any]], arguments: Sequence[Any],
@@ -254,6 +256,8 @@ def run(quick: bool = False) -> str:
     verdict = ('met' if figures['median'] <= TARGET_MICROSECONDS
                and figures['ratio'] >= TARGET_RATIO and figures['deviation'] <= 1e-6
                else 'NOT met')
+    round_2 = ('met' if figures['median'] <= ROUND_2_MICROSECONDS
+               and figures['deviation'] <= 1e-6 else 'NOT met')
     parts = [
         '## Repeated force optimization: `ForceOptimizer.solve`',
         '',
@@ -279,6 +283,11 @@ def run(quick: bool = False) -> str:
         f'{TARGET_RATIO:.0f} times faster than the cvxpy Parameter re-solve, optimum within '
         f'1e-6): {figures["median"]:.0f} us, {figures["ratio"]:.1f} times, '
         f'{figures["deviation"]:.1e}: **{verdict}**.',
+        '',
+        f'Issue 18, target 5 (k = 4: median at most {ROUND_2_MICROSECONDS:.0f} us, optimum '
+        f'within 1e-6): {figures["median"]:.1f} us, {figures["deviation"]:.1e}: '
+        f'**{round_2}**. The median moves by a few microseconds with the load of the machine; '
+        'the ratios to Clarabel in the same run move less.',
         '',
         '### Random instances of every kind',
         '',
