@@ -365,7 +365,9 @@ def _mask_level(masks: DirectionMasks, metric: QualityMetric,
     imply them, whatever the combination (a relative 1e-12 covers the roundoff of R).
     """
     certificate = CERTIFICATE_LEVEL * masks.smallest_scale * (1.0 - 1e-12)
-    if isinstance(metric, EpsilonMetric) and threshold > -math.inf:
+    # Only the epsilon metric itself: its keys are the bounds plus the slack (a subclass
+    # could override them).
+    if type(metric) is EpsilonMetric and threshold > -math.inf:
         cut = threshold - BOUND_SLACK * masks.largest_scale * (1.0 + 1e-12)
         if cut > certificate:
             return cut, False
