@@ -17,10 +17,12 @@ from typing import Any, Callable, Generic, Iterable, Iterator, Optional, TypeVar
 
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.metrics import get_metric, NO_BOUND, QualityMetric
+from grasp_planner.core.metrics.epsilon import EpsilonMetric
 from grasp_planner.core.ordering import ranked_order, tie_threshold
 from grasp_planner.core.quality import DEFAULT_TOLERANCES
 from grasp_planner.core.search_bounds import (
     CHUNK_ROWS,
+    DirectionMasks,
     initial_bounds,
     refine_bounds,
     total_counts,
@@ -30,7 +32,11 @@ from grasp_planner.core.search_bounds import (
 import numpy as np
 
 #: Combinations refined together (vectorized Newton iterations).
-REFINE_BATCH = 256
+REFINE_BATCH = 1024
+#: Refined combinations refined further together while no cut exists (the seeding of the cut).
+SEED_BATCH = 16
+#: Unrefined combinations refined together while no cut exists (without a cut to stop at).
+SEED_FIRST_BATCH = 256
 #: The pool of undecided combinations is shrunk once it grows beyond this many rows.
 POOL_LIMIT = 1 << 17
 #: Starting directions of the first refinement, and of the second (more local minima).
@@ -303,6 +309,7 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
     """
     metric = get_metric(metric)
     dim = context.wrench_dim
+    masks = DirectionMasks(context)
     pool: Optional[_Pool] = None
     ranking: _Ranking[Payload] = _Ranking(max_grasps)
     counters = {'combinations': 0, 'rejected_count': 0, 'rejected_initial': 0,
@@ -317,6 +324,12 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
         enough = total_counts(context, chunk) >= dim + 1
         counters['rejected_count'] += int(np.count_nonzero(~enough))
         chunk = chunk[enough]
+        if chunk.shape[0] == 0:
+            continue
+        # The fixed directions first, on bit masks: what they prune needs no other bound.
+        passed = masks.passing(chunk, *_mask_level(masks, metric, ranking.threshold))
+        counters['rejected_initial'] += int(np.count_nonzero(~passed))
+        chunk = chunk[passed]
         if chunk.shape[0] == 0:
             continue
         bounds, _ = initial_bounds(context, chunk)
@@ -338,6 +351,27 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
     order = ranked_order([(item[0],) for item in results], keys)
     ranked = [results[i] for i in order[:max_grasps]]
     return SearchOutcome(ranked, SearchStats(**counters))
+
+
+def _mask_level(masks: DirectionMasks, metric: QualityMetric,
+                threshold: float) -> tuple[float, bool]:
+    """
+    Return the level under which a fixed-direction support value drops a combination.
+
+    A combination whose fixed-direction bound B satisfies ``B <= CERTIFICATE_LEVEL R_S`` is
+    certified non-closure, and for epsilon one with ``B + BOUND_SLACK R_S < threshold`` is
+    under the cut: with R_S between the single candidates' smallest and largest R, the level
+    ``CERTIFICATE_LEVEL R_min`` (inclusive) and ``threshold - BOUND_SLACK R_max`` (strict)
+    imply them, whatever the combination (a relative 1e-12 covers the roundoff of R).
+    """
+    certificate = CERTIFICATE_LEVEL * masks.smallest_scale * (1.0 - 1e-12)
+    # Only the epsilon metric itself: its keys are the bounds plus the slack (a subclass
+    # could override them).
+    if type(metric) is EpsilonMetric and threshold > -math.inf:
+        cut = threshold - BOUND_SLACK * masks.largest_scale * (1.0 + 1e-12)
+        if cut > certificate:
+            return cut, False
+    return certificate, True
 
 
 def _keys(metric: QualityMetric, bounds: FloatArray, stacked: FloatArray,
@@ -364,12 +398,22 @@ def _process(context: WrenchBlocks, pool: _Pool, metric: QualityMetric,
             return
         if until_cut and ranking.threshold > -math.inf:
             return
+        seeding = ranking.threshold == -math.inf
+        if seeding:
+            # No cut yet: the best refined rows go on to their exact evaluation before the
+            # unrefined ones are refined, so that a cut exists early and prunes the
+            # refinement of the others (any exact results give a valid cut).
+            refined = live[pool.stages[live] >= REFINED]
+            if refined.shape[0]:
+                live = refined
         top = int(live[np.argmax(pool.keys[live])])
         stage = int(pool.stages[top])
         if stage < REFINED_MORE:
+            batch = REFINE_BATCH if not seeding else SEED_BATCH if stage == REFINED else (
+                SEED_FIRST_BATCH)
             same = live[pool.stages[live] == stage]
-            if same.shape[0] > REFINE_BATCH:
-                best = np.argpartition(-pool.keys[same], REFINE_BATCH - 1)[:REFINE_BATCH]
+            if same.shape[0] > batch:
+                best = np.argpartition(-pool.keys[same], batch - 1)[:batch]
                 same = same[best]
             _refine(context, pool, same, metric, ranking.threshold, stage)
             if stage == INITIAL:
