@@ -31,7 +31,8 @@ Usage (from the repository root)::
     .venv/bin/python scripts/quality_vs_sim.py --friction-margin 0.2 --min-normal-force 1 \
         --sim-friction-scale 0.8
     .venv/bin/python scripts/quality_vs_sim.py --objects set --grasps 10 \
-        --friction-margin 0.3 --min-normal-force 1 --optimum-tolerance 0.05
+        --friction-margin 0.3 --min-normal-force 1 --optimum-tolerance 0.05 \
+        --figure docs/figures/simulation/quality_vs_sim.png
 """
 
 from __future__ import annotations
@@ -93,6 +94,47 @@ def spearman(scores: Sequence[float], values: Sequence[float]) -> float:
     return float(stats.spearmanr(scores, values).statistic)
 
 
+def roc_points(scores: Sequence[float], labels: Sequence[bool]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the ROC curve (false and true positive rates) over every score threshold."""
+    values = np.asarray(scores, dtype=np.float64)
+    positive = np.asarray(labels, dtype=bool)
+    thresholds = np.concatenate([[np.inf], np.unique(values)[::-1]])
+    true = [np.count_nonzero(positive & (values >= t)) / max(1, positive.sum())
+            for t in thresholds]
+    false = [np.count_nonzero(~positive & (values >= t)) / max(1, (~positive).sum())
+             for t in thresholds]
+    return np.array(false), np.array(true)
+
+
+def write_figure(rows: list[dict], path: str, title: str) -> None:
+    """Draw the ROC curves against held and epsilon against the disturbance margin."""
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(11, 4.6), constrained_layout=True)
+    curves, scatter = figure.subplots(1, 2)
+    held = [r['held'] for r in rows]
+    for key, label in METRICS:
+        scores = [r[key] for r in rows]
+        false, true = roc_points(scores, held)
+        curves.plot(false, true, label=f'{label} ({cell(roc_auc(scores, held))})')
+    curves.plot([0, 1], [0, 1], color='0.6', linestyle=':')
+    curves.set_xlabel('false positive rate (grasps that fail, scored above the threshold)')
+    curves.set_ylabel('true positive rate (grasps that hold)')
+    curves.set_title('ROC against held (AUC)')
+    curves.legend(fontsize=7, loc='lower right')
+    epsilon = np.array([r['epsilon'] for r in rows])
+    margin = np.array([r['margin'] for r in rows])
+    mask = np.array(held, dtype=bool)
+    scatter.scatter(epsilon[mask], margin[mask], s=12, label='held')
+    scatter.scatter(epsilon[~mask], margin[~mask], s=12, marker='x', label='not held')
+    scatter.set_xlabel('epsilon (torque-scaled wrench hull, unit forces)')
+    scatter.set_ylabel('disturbance margin [N] (0: not held)')
+    scatter.set_title('epsilon against the disturbance a grasp survives')
+    scatter.legend(fontsize=8)
+    figure.suptitle(title, fontsize=9)
+    figure.savefig(path, dpi=110)
+
+
 def cell(value: float) -> str:
     """Format a statistic for the table."""
     return 'n/a' if math.isnan(value) else f'{value:+.2f}' if value < 0 else f'{value:.2f}'
@@ -123,6 +165,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='leave out grasps with a contact deeper inside the simulated '
                         'solid [m]')
     parser.add_argument('--csv', help='write the per-grasp rows here')
+    parser.add_argument('--figure', help='write the ROC curves and a scatter plot here (PNG)')
     args = parser.parse_args(argv)
     start = time.perf_counter()
     rows = []
@@ -166,6 +209,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
+    if args.figure:
+        write_figure(rows, args.figure,
+                     f'{len(rows)} grasps ({args.objects}, best {args.grasps} each); targets: '
+                     f'friction margin {args.friction_margin:g}, min normal force '
+                     f'{args.min_normal_force:g} N, tolerance {args.optimum_tolerance:g}; '
+                     f'simulated mu x {args.sim_friction_scale:g}')
     held = [r['held'] for r in rows]
     margins = [r['margin'] for r in rows]
     median = float(np.median(margins))
