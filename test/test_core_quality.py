@@ -481,7 +481,15 @@ def test_invalid_arguments_name_the_field():
     assert issubclass(InvalidInputError, ValueError)
 
 
+def oracle_path(monkeypatch):
+    """Make every evaluation take the qhull and HiGHS path (the compiled ones fall back)."""
+    monkeypatch.setattr(quality_module._fast_hull, 'hull_metrics', lambda *args, **kw: None)
+    monkeypatch.setattr(quality_module._fast_hull, 'closure_margin', lambda *args, **kw: None)
+
+
 def test_qhull_failure_on_a_closure_grasp_is_wrapped(monkeypatch):
+    oracle_path(monkeypatch)
+
     def failing_hull(*args, **kwargs):
         raise QhullError('QH6154 simulated failure')
 
@@ -492,6 +500,7 @@ def test_qhull_failure_on_a_closure_grasp_is_wrapped(monkeypatch):
 
 
 def test_qhull_failure_on_a_non_closure_set_retries_joggled(monkeypatch):
+    oracle_path(monkeypatch)
     real_hull = quality_module.ConvexHull
     options = []
 
@@ -515,6 +524,8 @@ def evaluate_grasp_unpatched_volume(grasp):
 
 
 def test_lp_failure_is_a_solver_error(monkeypatch):
+    oracle_path(monkeypatch)
+
     class Failed:
         status = 4
         x = None

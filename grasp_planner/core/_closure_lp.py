@@ -94,7 +94,12 @@ def _optimize(table: np.ndarray, basis: np.ndarray, cost: np.ndarray, columns: i
 @numba.njit(**_JIT)
 def _decide_one(unit: np.ndarray, distinct: float, copies: float, margin: float,
                 upper_limit: float, residual: float, min_radius: float) -> tuple[int, float]:
-    """Return (code, certified LP margin lower bound) for one (N, n) normalized set."""
+    """
+    Return (code, bound) for one (N, n) normalized set.
+
+    The bound is the certified lower bound on the LP margin for IN_CLOSURE (and UNDECIDED
+    sets that have one), -1.0 for a set whose LP a Farkas vector proves infeasible, else 0.0.
+    """
     size, dim = unit.shape
     rows = dim + 1
     variables = size + 1
@@ -145,7 +150,7 @@ def _decide_one(unit: np.ndarray, distinct: float, copies: float, margin: float,
                 dot += unit[j, d] * y[d]
             highest = max(highest, dot)
         if highest < -margin * length:
-            return NOT_IN_CLOSURE, 0.0
+            return NOT_IN_CLOSURE, -1.0
         return UNDECIDED, 0.0
     # Artificials at zero level: pivot them out where an original column allows it.
     for i in range(rows):
@@ -227,7 +232,11 @@ def _decide_one(unit: np.ndarray, distinct: float, copies: float, margin: float,
 def decide_batch(unit: np.ndarray, distinct: np.ndarray, copies: np.ndarray, margin: float,
                  upper_limit: float, residual: float,
                  min_radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Decide each (N, n) set of a (S, N, n) batch of normalized wrenches (codes, bounds)."""
+    """
+    Decide each (N, n) set of a (S, N, n) batch of normalized wrenches (codes, bounds).
+
+    The bounds are those of :func:`_decide_one` (-1.0: a certified infeasible LP).
+    """
     count = unit.shape[0]
     codes = np.empty(count, dtype=np.int64)
     bounds = np.zeros(count)

@@ -10,6 +10,7 @@ separating direction or the hull's nearest facet makes the answer certain (docs/
 
 from __future__ import annotations
 
+from grasp_planner.core import _fast_hull
 from grasp_planner.core._typing import FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_grasp
@@ -63,10 +64,12 @@ def sample_quality(sample: Grasp, cone_edges: int,
       closure;
     - rank or count short of the wrench dimension: not in closure (evaluate_grasp's LP is not
       run then either);
-    - the hull qhull builds from the same array has its nearest facet at distance ``e``; for
-      ``e > DECISIVE_MARGIN`` the LP margin is at least ``e / (1 + e)``, far above its
-      tolerance, so closure holds with epsilon ``e R``, the very number evaluate_grasp
-      returns; for ``e < -DECISIVE_MARGIN`` that facet separates: not in closure.
+    - the hull evaluate_grasp builds from the same array (the compiled one of
+      :mod:`grasp_planner.core._fast_hull`, or qhull where that falls back, as in
+      evaluate_grasp) has its nearest facet at distance ``e``; for ``e > DECISIVE_MARGIN``
+      the LP margin is at least ``e / (1 + e)``, far above its tolerance, so closure holds
+      with epsilon ``e R``, the very number evaluate_grasp returns; for
+      ``e < -DECISIVE_MARGIN`` that facet separates: not in closure.
 
     Anything else (near the boundary) is evaluated by :func:`evaluate_grasp` itself.
     """
@@ -86,16 +89,21 @@ def sample_quality(sample: Grasp, cone_edges: int,
     centred = unit - unit.mean(axis=0)
     if int(np.count_nonzero(np.linalg.svd(centred, compute_uv=False) > cutoff)) < dim:
         return False, 0.0
-    try:
-        hull = ConvexHull(unit)
-    except QhullError:
-        hull = None
-    if hull is not None:
-        distances = -hull.equations[:, -1]
-        nearest = float(distances[int(np.argmin(distances))])
-        if nearest > DECISIVE_MARGIN:
-            return True, nearest * scale
-        if nearest < -DECISIVE_MARGIN:
-            return False, 0.0
+    fast = _fast_hull.nearest_facet(unit)
+    if fast is not None:
+        nearest = fast.epsilon
+    else:
+        try:
+            hull = ConvexHull(unit)
+        except QhullError:
+            hull = None
+        nearest = 0.0
+        if hull is not None:
+            distances = -hull.equations[:, -1]
+            nearest = float(distances[int(np.argmin(distances))])
+    if nearest > DECISIVE_MARGIN:
+        return True, nearest * scale
+    if nearest < -DECISIVE_MARGIN:
+        return False, 0.0
     quality = evaluate_grasp(sample, cone_edges)
     return bool(quality.force_closure), float(quality.epsilon)

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import math
 from typing import Optional
 
+from grasp_planner.core import _fast_hull
 from grasp_planner.core._typing import ArrayLike, FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.errors import InvalidInputError, SolverError
@@ -201,7 +202,18 @@ def evaluate_wrenches(wrenches: ArrayLike, *,
         As :func:`evaluate_grasp`.
 
     """
-    points = _check_wrenches(wrenches)
+    return _evaluate(_check_wrenches(wrenches), tolerances, compiled=True)
+
+
+def _evaluate(points: FloatArray, tolerances: QualityTolerances,
+              compiled: bool) -> GraspQuality:
+    """
+    Evaluate checked (N, n) wrenches; ``compiled=False`` is the qhull and HiGHS oracle.
+
+    With ``compiled=True`` the closure LP and the hull are the compiled ones of
+    :mod:`grasp_planner.core._fast_hull` wherever they vouch for their answer (the same
+    decisions; epsilon and volume to roundoff), and the oracle's everywhere else.
+    """
     count, dim = points.shape
     zeros = np.zeros(dim)
     zeros.setflags(write=False)
@@ -216,10 +228,20 @@ def evaluate_wrenches(wrenches: ArrayLike, *,
     affine_rank = int(np.count_nonzero(np.linalg.svd(centred, compute_uv=False) > cutoff))
     margin = 0.0
     if count >= dim + 1 and rank == dim:
-        margin = _closure_margin(unit)
+        fast_margin = _fast_hull.closure_margin(unit) if compiled else None
+        margin = _closure_margin(unit) if fast_margin is None else fast_margin
     if affine_rank < dim:
         return GraspQuality(False, 0.0, 0.0, zeros, margin, rank, count, 0, scale)
     closure = margin > tolerances.closure
+    fast = _fast_hull.hull_metrics(unit, need_epsilon=closure) if compiled else None
+    if fast is not None:
+        weakest = zeros
+        if closure:
+            weakest = -fast.normal
+            weakest.setflags(write=False)
+        return GraspQuality(closure, fast.epsilon * scale if closure else 0.0,
+                            fast.volume * scale ** dim, weakest, margin, rank, count,
+                            fast.facets, scale)
     hull = _wrench_hull(unit, joggle=not closure)
     volume = float(hull.volume) * scale ** dim
     if not math.isfinite(volume):

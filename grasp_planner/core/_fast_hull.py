@@ -1,0 +1,197 @@
+"""
+The compiled wrench hull and closure LP of :func:`grasp_planner.core.quality.evaluate_wrenches`.
+
+:func:`hull_metrics` gives epsilon, the weakest direction, the volume and the facet count of
+the hull of normalized wrenches from :mod:`grasp_planner.core._hull_kernel` (an incremental
+hull of a joggled copy, the metrics on the original points), and :func:`closure_margin` the
+closure LP's optimum from the compiled simplex of :mod:`grasp_planner.core._closure_lp`. Both
+return None when they cannot vouch for their answer, and evaluate_wrenches then takes the qhull
+and HiGHS path, which stays the oracle of the tests:
+
+- the hull: a failure status of the kernel (a flat set, a horizon that does not close, a facet
+  of the original set missed), a nearest hyperplane that some original point lies above by more
+  than :data:`SUPPORT_TOLERANCE`, a radius below :data:`MIN_RADIUS` (near the boundary, where
+  qhull's hull tolerance decides), a volume that is not finite and positive;
+- the LP: any set that the simplex's certificates do not decide as in closure or as
+  infeasible (a margin certified to be far above the LP tolerance, or a Farkas vector with a
+  margin); those answers are the ones HiGHS gives, t* to roundoff and 0.0.
+
+The joggle is a fixed array per shape (seeded uniform noise of size :data:`JOGGLE`), so the
+answers depend on the input only, never on the machine or on earlier calls. The kernels are
+numba code cached on disk: the first call in a process loads them (about 1 s), the first call
+after an installation or a change of the kernels compiles them (tens of seconds); when numba
+cannot load them every call takes the oracle path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+import math
+import threading
+from typing import Any, Optional
+
+from grasp_planner.core._typing import FloatArray
+import numpy as np
+
+#: Size of the joggle, relative to the wrench scale (every coordinate moves by at most this).
+JOGGLE = 1e-10
+#: Seed of the joggle's generator (numpy's PCG64: the same numbers on every machine).
+JOGGLE_SEED = 20261222
+#: Relative distance by which an original point may lie above the nearest hyperplane found.
+SUPPORT_TOLERANCE = 1e-12
+#: Smallest relative radius the compiled hull reports; below it qhull decides (the hull
+#: tolerance of evaluate_wrenches is 1e-12).
+MIN_RADIUS = 1e-8
+#: Facets within this relative distance of the joggled hull's nearest one get their original
+#: hyperplane computed.
+WINDOW = 1e-6
+#: Limit on the facets of a hull (beyond it: qhull).
+MAX_FACETS = 2_000_000
+
+#: The closure certificates' margins (as in :mod:`grasp_planner.core.closure_fast`).
+_DECISIVE_MARGIN = 1e-5
+_MAX_ZERO_MARGIN = 1e-8
+_MAX_RESIDUAL = 1e-10
+_MIN_CERTIFIED_RADIUS = 1e-8
+
+
+@dataclass(frozen=True, eq=False)
+class HullMetrics:
+    """Metrics of the hull of normalized wrenches (relative units: scale them back)."""
+
+    epsilon: float
+    normal: FloatArray
+    volume: float
+    facets: int
+
+
+class _Kernels:
+    """
+    The compiled hull and LP, imported once per process, and how often they fell back.
+
+    Importing them imports numba (which importing the core must not) and loads them from
+    numba's cache or compiles them. The counts of fallbacks by reason are the only other
+    state: diagnostics, never an input to an answer.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._loaded = False
+        self._hull: Any = None
+        self._lp: Any = None
+        self.error: Optional[BaseException] = None
+        self.fallbacks: dict[str, int] = {}
+
+    def get(self) -> tuple[Any, Any]:
+        """Return (hull kernel module, LP kernel module), or (None, None) if unavailable."""
+        if not self._loaded:
+            with self._lock:
+                if not self._loaded:
+                    try:
+                        from grasp_planner.core import _closure_lp, _hull_kernel
+
+                        self._hull, self._lp = _hull_kernel, _closure_lp
+                    except Exception as error:  # noqa: B902 - numba raises anything
+                        self.error = error
+                    self._loaded = True
+        return self._hull, self._lp
+
+    def count(self, reason: str) -> None:
+        """Count one fallback to the oracle path."""
+        with self._lock:
+            self.fallbacks[reason] = self.fallbacks.get(reason, 0) + 1
+
+
+#: The kernels of the process.
+KERNELS = _Kernels()
+
+
+@functools.lru_cache(maxsize=64)
+def joggle(count: int, dim: int) -> FloatArray:
+    """Return the fixed (count, dim) joggle, uniform in [-JOGGLE, JOGGLE] (read-only)."""
+    noise = np.random.default_rng([JOGGLE_SEED, count, dim]).uniform(-1.0, 1.0, (count, dim))
+    noise *= JOGGLE
+    noise.setflags(write=False)
+    return noise
+
+
+def hull_metrics(unit: FloatArray, need_epsilon: bool,
+                 max_facets: int = MAX_FACETS) -> Optional[HullMetrics]:
+    """
+    Metrics of conv(unit) for (N, n) wrenches of largest norm 1 spanning R^n affinely.
+
+    Parameters
+    ----------
+    unit : (N, n) float
+        The normalized wrenches.
+    need_epsilon : bool
+        The caller uses epsilon (a closure grasp): radii below :data:`MIN_RADIUS` and an
+        unsupported nearest hyperplane fall back; otherwise only the volume is checked.
+    max_facets : int
+        Facet limit of the hull (beyond it: None).
+
+    Returns
+    -------
+    HullMetrics or None
+        None when the kernel is unavailable or its answer fails a check (counted in
+        ``KERNELS.fallbacks``).
+
+    """
+    metrics = nearest_facet(unit, need_epsilon, max_facets)
+    if metrics is not None and need_epsilon and not metrics.epsilon > MIN_RADIUS:
+        KERNELS.count('radius')
+        return None
+    return metrics
+
+
+def nearest_facet(unit: FloatArray, supported: bool = True,
+                  max_facets: int = MAX_FACETS) -> Optional[HullMetrics]:
+    """
+    Metrics of conv(unit) as :func:`hull_metrics`, epsilon of either sign (no radius check).
+
+    With ``supported`` the nearest hyperplane has passed the support check, so a negative
+    epsilon is a certified separation of the origin by ``-epsilon``. None as for
+    :func:`hull_metrics`.
+    """
+    kernel, _ = KERNELS.get()
+    if kernel is None:
+        KERNELS.count('unavailable')
+        return None
+    points = np.ascontiguousarray(unit, dtype=np.float64)
+    count, dim = points.shape
+    jogged = points + joggle(count, dim)
+    status, epsilon, normal, volume, facets, excess, _ = kernel.hull_metrics(
+        jogged, points, JOGGLE * math.sqrt(dim), WINDOW, max_facets)
+    if status != kernel.OK:
+        KERNELS.count(f'status {int(status)}')
+        return None
+    if not (math.isfinite(volume) and volume > 0.0 and facets >= dim + 1):
+        KERNELS.count('volume')
+        return None
+    if supported and not excess <= SUPPORT_TOLERANCE:
+        KERNELS.count('support')
+        return None
+    normal.setflags(write=False)
+    return HullMetrics(float(epsilon), normal, float(volume), int(facets))
+
+
+def closure_margin(unit: FloatArray) -> Optional[float]:
+    """
+    Return the closure LP's optimum t* where the compiled simplex certifies it, else None.
+
+    Returns t* (to roundoff) for a set certified in closure with a margin far above the LP
+    tolerance, 0.0 for a set whose LP a Farkas vector proves infeasible, None otherwise.
+    """
+    _, lp = KERNELS.get()
+    if lp is None:
+        return None
+    points = np.ascontiguousarray(unit, dtype=np.float64)[np.newaxis]
+    size = float(points.shape[1])
+    codes, bounds = lp.decide_batch(points, np.array([size]), np.ones(1), _DECISIVE_MARGIN,
+                                    _MAX_ZERO_MARGIN, _MAX_RESIDUAL, _MIN_CERTIFIED_RADIUS)
+    if codes[0] == lp.IN_CLOSURE:
+        return float(min(bounds[0], 1.0))
+    if codes[0] == lp.NOT_IN_CLOSURE and bounds[0] < 0.0:
+        return 0.0
+    return None

@@ -1,0 +1,508 @@
+"""
+Beneath-beyond convex hull in d dimensions, for points in general position (a joggled copy).
+
+:func:`build` inserts the points in quickhull's order: the point farthest above its facet
+first, each remaining point kept on one facet it sees (its conflict facet), the facets a new
+point sees found by a walk over facet adjacency from that facet and replaced by the cone of the
+horizon ridges to the point. Every facet is a simplex; a new facet's hyperplane is the
+combination of the two at its horizon ridge that passes through the point (recomputed from its
+vertices when that combination is ill-conditioned), and the ridges through the new point are
+paired by a hash of their vertices. Every step that finds the data outside its assumptions (a
+rank-deficient start, a flat new facet, a horizon that does not close, too many facets) ends
+with a failure code instead of a hull. :mod:`grasp_planner.core._hull_kernel` computes the
+metrics from it.
+
+numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+
+#: Status codes of :func:`hull_metrics`.
+OK = 0
+RANK_DEFICIENT = 1
+FLAT_FACET = 2
+OPEN_HORIZON = 3
+TOO_MANY_FACETS = 4
+BROKEN_ADJACENCY = 5
+NO_FACET = 6
+
+#: A point counts as above a facet of the joggled hull beyond this (scale-relative) distance.
+_VISIBLE = 1e-13
+#: Smallest relative pivot of a facet's hyperplane on the joggled points (a flat new facet).
+_FLAT = 1e-13
+#: Largest factor by which the update of a new facet's hyperplane from the two at its
+#: horizon ridge may amplify their errors (above it, it is recomputed from its vertices).
+_AMPLIFICATION = 1e3
+
+
+@numba.njit(**_JIT)
+def plane(points: np.ndarray, verts: np.ndarray, normal: np.ndarray,
+          matrix: np.ndarray, order: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """
+    Fill ``normal`` with the unit normal of the hyperplane through points[verts].
+
+    Gaussian elimination with full pivoting of the (d - 1, d) differences (in the scratch
+    ``matrix``, ``order`` and ``x``); returns (offset, smallest / largest pivot), the ratio 0
+    for affinely dependent vertices.
+    """
+    dim = points.shape[1]
+    rows = dim - 1
+    base = verts[0]
+    for r in range(rows):
+        for c in range(dim):
+            matrix[r, c] = points[verts[r + 1], c] - points[base, c]
+    for c in range(dim):
+        order[c] = c
+    largest = 0.0
+    smallest = np.inf
+    for k in range(rows):
+        best = -1.0
+        pr = k
+        pc = k
+        for r in range(k, rows):
+            for c in range(k, dim):
+                value = abs(matrix[r, order[c]])
+                if value > best:
+                    best = value
+                    pr = r
+                    pc = c
+        if pr != k:
+            for c in range(dim):
+                matrix[k, c], matrix[pr, c] = matrix[pr, c], matrix[k, c]
+        if pc != k:
+            order[k], order[pc] = order[pc], order[k]
+        largest = max(largest, best)
+        smallest = min(smallest, best)
+        if best == 0.0:
+            for c in range(dim):
+                normal[c] = 0.0
+            return 0.0, 0.0
+        pivot = matrix[k, order[k]]
+        for r in range(k + 1, rows):
+            factor = matrix[r, order[k]] / pivot
+            if factor != 0.0:
+                for c in range(k, dim):
+                    matrix[r, order[c]] -= factor * matrix[k, order[c]]
+    # The free column is order[dim - 1]: x[free] = 1, back substitution for the others.
+    for c in range(dim):
+        x[c] = 0.0
+    x[order[rows]] = 1.0
+    for k in range(rows - 1, -1, -1):
+        total = 0.0
+        for c in range(k + 1, dim):
+            total += matrix[k, order[c]] * x[order[c]]
+        x[order[k]] = -total / matrix[k, order[k]]
+    length = 0.0
+    for c in range(dim):
+        length += x[c] * x[c]
+    length = np.sqrt(length)
+    offset = 0.0
+    for c in range(dim):
+        normal[c] = x[c] / length
+    for v in range(dim):
+        for c in range(dim):
+            offset += normal[c] * points[verts[v], c]
+    return offset / dim, smallest / largest
+
+
+@numba.njit(**_JIT)
+def cone_determinant(points: np.ndarray, verts: np.ndarray, center: np.ndarray,
+                     matrix: np.ndarray) -> float:
+    """Return det[points[verts] - center] (rows), by partial pivoting in the scratch matrix."""
+    dim = points.shape[1]
+    for r in range(dim):
+        for c in range(dim):
+            matrix[r, c] = points[verts[r], c] - center[c]
+    det = 1.0
+    for k in range(dim):
+        pr = k
+        best = abs(matrix[k, k])
+        for r in range(k + 1, dim):
+            if abs(matrix[r, k]) > best:
+                best = abs(matrix[r, k])
+                pr = r
+        if best == 0.0:
+            return 0.0
+        if pr != k:
+            for c in range(dim):
+                matrix[k, c], matrix[pr, c] = matrix[pr, c], matrix[k, c]
+            det = -det
+        pivot = matrix[k, k]
+        det *= pivot
+        for r in range(k + 1, dim):
+            factor = matrix[r, k] / pivot
+            for c in range(k + 1, dim):
+                matrix[r, c] -= factor * matrix[k, c]
+    return det
+
+
+@numba.njit(**_JIT)
+def _same_ridge(a: np.ndarray, skip_a: int, b: np.ndarray, skip_b: int) -> bool:
+    for i in range(a.shape[0]):
+        if i == skip_a:
+            continue
+        found = False
+        for j in range(b.shape[0]):
+            if j != skip_b and b[j] == a[i]:
+                found = True
+                break
+        if not found:
+            return False
+    return True
+
+
+@numba.njit(**_JIT)
+def _initial_simplex(points: np.ndarray, chosen: np.ndarray) -> bool:
+    """Pick d + 1 points spanning a large simplex (greedy Gram-Schmidt); False if flat."""
+    count, dim = points.shape
+    first = 0
+    best = -1.0
+    for j in range(count):
+        value = 0.0
+        for c in range(dim):
+            value += points[j, c] * points[j, c]
+        if value > best:
+            best = value
+            first = j
+    chosen[0] = first
+    basis = np.zeros((dim, dim))
+    residual = np.empty(dim)
+    for k in range(1, dim + 1):
+        best = -1.0
+        pick = -1
+        for j in range(count):
+            for c in range(dim):
+                residual[c] = points[j, c] - points[first, c]
+            for b in range(k - 1):
+                dot = 0.0
+                for c in range(dim):
+                    dot += residual[c] * basis[b, c]
+                for c in range(dim):
+                    residual[c] -= dot * basis[b, c]
+            value = 0.0
+            for c in range(dim):
+                value += residual[c] * residual[c]
+            if value > best:
+                best = value
+                pick = j
+        if best <= 1e-18:
+            return False
+        chosen[k] = pick
+        for c in range(dim):
+            residual[c] = points[pick, c] - points[first, c]
+        for b in range(k - 1):
+            dot = 0.0
+            for c in range(dim):
+                dot += residual[c] * basis[b, c]
+            for c in range(dim):
+                residual[c] -= dot * basis[b, c]
+        length = np.sqrt(best)
+        if k - 1 < dim:
+            for c in range(dim):
+                basis[k - 1, c] = residual[c] / length
+    return True
+
+
+@numba.njit(**_JIT)
+def _oriented(points: np.ndarray, verts: np.ndarray, normal: np.ndarray, center: np.ndarray,
+              scratch: np.ndarray, order: np.ndarray, x: np.ndarray) -> tuple[float, bool]:
+    """Exact hyperplane of a facet, oriented away from ``center``: (offset, not flat)."""
+    offset, ratio = plane(points, verts, normal, scratch, order, x)
+    side = -offset
+    for c in range(points.shape[1]):
+        side += normal[c] * center[c]
+    if side > 0.0:
+        for c in range(points.shape[1]):
+            normal[c] = -normal[c]
+        offset = -offset
+    return offset, ratio >= _FLAT
+
+
+@numba.njit(**_JIT)
+def build(points: np.ndarray, max_facets: int) -> tuple[
+        int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+        np.ndarray, int]:
+    """
+    Beneath-beyond hull of points in general position.
+
+    Returns (status, vertices (F, d), neighbours (F, d), normals (F, d), offsets (F,), alive
+    (F,), interior point (d,), orientation signs (F,), facets created); neighbour i of a facet
+    is the one across the ridge that omits its vertex i; the sign is that of det[vertices -
+    interior point].
+    """
+    count, dim = points.shape
+    cap = 4 * (dim + 1) + 16 * count
+    verts = np.empty((cap, dim), dtype=np.int64)
+    nbrs = np.empty((cap, dim), dtype=np.int64)
+    normals = np.empty((cap, dim))
+    offsets = np.empty(cap)
+    signs = np.empty(cap)
+    alive = np.zeros(cap, dtype=np.bool_)
+    heights = np.zeros(cap)
+    seen = np.full(cap, -1, dtype=np.int64)
+    center = np.zeros(dim)
+    chosen = np.empty(dim + 1, dtype=np.int64)
+    scratch = np.empty((dim - 1, dim))
+    order = np.empty(dim, dtype=np.int64)
+    x = np.empty(dim)
+    square = np.empty((dim, dim))
+    created = dim + 1
+    used = dim + 1
+    if not _initial_simplex(points, chosen):
+        return RANK_DEFICIENT, verts, nbrs, normals, offsets, alive, center, signs, created
+    for k in range(dim + 1):
+        for c in range(dim):
+            center[c] += points[chosen[k], c] / (dim + 1)
+    hashes = np.empty(count, dtype=np.uint64)
+    for j in range(count):
+        z = np.uint64(j + 1) * np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        hashes[j] = z ^ (z >> np.uint64(31))
+    for i in range(dim + 1):
+        pos = 0
+        for k in range(dim + 1):
+            if k != i:
+                verts[i, pos] = chosen[k]
+                nbrs[i, pos] = k
+                pos += 1
+        offsets[i], flat_free = _oriented(points, verts[i], normals[i], center, scratch,
+                                          order, x)
+        if not flat_free:
+            return FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs, created
+        alive[i] = True
+        signs[i] = 1.0 if cone_determinant(points, verts[i], center, square) > 0.0 else -1.0
+    conflict = np.full(count, -1, dtype=np.int64)
+    height = np.zeros(count)
+    for k in range(dim + 1):
+        conflict[chosen[k]] = -2
+    for j in range(count):
+        if conflict[j] == -2:
+            continue
+        for f in range(dim + 1):
+            value = -offsets[f]
+            for c in range(dim):
+                value += normals[f, c] * points[j, c]
+            if value > _VISIBLE and value > height[j]:
+                height[j] = value
+                conflict[j] = f
+    stack = np.empty(cap, dtype=np.int64)
+    visible_list = np.empty(cap, dtype=np.int64)
+    horizon_facet = np.empty(cap, dtype=np.int64)
+    horizon_slot = np.empty(cap, dtype=np.int64)
+    horizon_below = np.empty(cap)
+    first_new = np.empty(cap, dtype=np.int64)
+    free = np.empty(cap, dtype=np.int64)
+    free_count = 0
+    for step in range(count):
+        apex = -1
+        top = 0.0
+        for j in range(count):
+            if conflict[j] >= 0 and height[j] > top:
+                top = height[j]
+                apex = j
+        if apex < 0:
+            break
+        # The facets the apex sees (heights[f] > 0): a walk over adjacency from its conflict
+        # facet; the horizon ridges, each with the height of the apex over the facet beyond.
+        start = conflict[apex]
+        seen[start] = step
+        value = -offsets[start]
+        for c in range(dim):
+            value += normals[start, c] * points[apex, c]
+        heights[start] = value
+        stack[0] = start
+        depth = 1
+        visible_count = 0
+        horizon = 0
+        while depth > 0:
+            depth -= 1
+            f = stack[depth]
+            visible_list[visible_count] = f
+            first_new[f] = horizon
+            visible_count += 1
+            for s in range(dim):
+                g = nbrs[f, s]
+                if seen[g] != step:
+                    seen[g] = step
+                    value = -offsets[g]
+                    for c in range(dim):
+                        value += normals[g, c] * points[apex, c]
+                    heights[g] = value
+                    if value > _VISIBLE:
+                        stack[depth] = g
+                        depth += 1
+                if not heights[g] > _VISIBLE:
+                    if horizon == horizon_facet.shape[0]:
+                        horizon_facet = np.concatenate((horizon_facet, horizon_facet))
+                        horizon_slot = np.concatenate((horizon_slot, horizon_slot))
+                        horizon_below = np.concatenate((horizon_below, horizon_below))
+                    horizon_facet[horizon] = f
+                    horizon_slot[horizon] = s
+                    horizon_below[horizon] = heights[g]
+                    horizon += 1
+        for i in range(visible_count):
+            alive[visible_list[i]] = False
+        needed = horizon - min(horizon, free_count + visible_count)
+        if used + needed > cap:
+            if cap >= max_facets:
+                return (TOO_MANY_FACETS, verts, nbrs, normals, offsets, alive, center, signs,
+                        created)
+            grow = max(2 * cap, used + needed + 16)
+            more = grow - cap
+            verts = np.concatenate((verts, np.empty((more, dim), dtype=np.int64)))
+            nbrs = np.concatenate((nbrs, np.empty((more, dim), dtype=np.int64)))
+            normals = np.concatenate((normals, np.empty((more, dim))))
+            offsets = np.concatenate((offsets, np.empty(more)))
+            signs = np.concatenate((signs, np.empty(more)))
+            alive = np.concatenate((alive, np.zeros(more, dtype=np.bool_)))
+            heights = np.concatenate((heights, np.zeros(more)))
+            seen = np.concatenate((seen, np.full(more, -1, dtype=np.int64)))
+            first_new = np.concatenate((first_new, np.empty(more, dtype=np.int64)))
+            stack = np.empty(grow, dtype=np.int64)
+            visible_list = np.concatenate((visible_list, np.empty(more, dtype=np.int64)))
+            free = np.concatenate((free, np.empty(more, dtype=np.int64)))
+            cap = grow
+        # Slots of the new facets: the visible facets' first, then freed ones, then new rows.
+        new = np.empty(horizon, dtype=np.int64)
+        spare = 0
+        for h in range(horizon):
+            if spare < visible_count:
+                new[h] = visible_list[spare]
+                spare += 1
+            elif free_count > 0:
+                free_count -= 1
+                new[h] = free[free_count]
+            else:
+                new[h] = used
+                used += 1
+        for i in range(spare, visible_count):
+            free[free_count] = visible_list[i]
+            free_count += 1
+        # Everything read from the visible facets is copied before any slot is rewritten.
+        ridge_verts = np.empty((horizon, dim), dtype=np.int64)
+        plane = np.empty((horizon, dim + 1))
+        outside = np.empty(horizon, dtype=np.int64)
+        back = np.full(horizon, -1, dtype=np.int64)
+        sign = np.empty(horizon)
+        error = np.empty(horizon)
+        for h in range(horizon):
+            f = horizon_facet[h]
+            s = horizon_slot[h]
+            g = nbrs[f, s]
+            for c in range(dim):
+                ridge_verts[h, c] = verts[f, c]
+                if nbrs[g, c] == f:
+                    back[h] = c
+            ridge_verts[h, s] = apex
+            outside[h] = g
+            if back[h] < 0:
+                return (BROKEN_ADJACENCY, verts, nbrs, normals, offsets, alive, center, signs,
+                        created)
+            # The cone from the interior point over the new facet lies on f's side of the
+            # wall through the ridge: replacing f's vertex s by the apex keeps the sign.
+            sign[h] = signs[f]
+            # The hyperplane through the ridge and the apex, from the two facets at the
+            # ridge: -below (n_f x - o_f) + above (n_g x - o_g) = 0.
+            above = heights[f]
+            below = horizon_below[h]
+            length = 0.0
+            for c in range(dim):
+                value = above * normals[g, c] - below * normals[f, c]
+                plane[h, c] = value
+                length += value * value
+            plane[h, dim] = above * offsets[g] - below * offsets[f]
+            length = np.sqrt(length)
+            # How much this update can amplify the errors of the two planes and heights.
+            error[h] = (above + abs(below)) / length
+            for c in range(dim + 1):
+                plane[h, c] /= length
+        for h in range(horizon):
+            nf = new[h]
+            for c in range(dim):
+                verts[nf, c] = ridge_verts[h, c]
+                nbrs[nf, c] = -1
+                normals[nf, c] = plane[h, c]
+            s = horizon_slot[h]
+            nbrs[nf, s] = outside[h]
+            nbrs[outside[h], back[h]] = nf
+            signs[nf] = sign[h]
+            offsets[nf] = plane[h, dim]
+            alive[nf] = True
+            created += 1
+            # Recomputed from its vertices when the update is ill-conditioned.
+            if not error[h] <= _AMPLIFICATION:
+                offsets[nf], flat_free = _oriented(points, verts[nf], normals[nf], center,
+                                                   scratch, order, x)
+                if not flat_free:
+                    return FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs, created
+        # The ridges through the apex, matched in pairs by a hash of their other vertices
+        # (open addressing).
+        records = horizon * (dim - 1)
+        size = 4
+        while size < 2 * records:
+            size *= 2
+        mask = np.uint64(size - 1)
+        table_owner = np.full(size, -1, dtype=np.int64)
+        table_slot = np.empty(size, dtype=np.int64)
+        table_key = np.empty(size, dtype=np.uint64)
+        pairs = 0
+        for h in range(horizon):
+            nf = new[h]
+            total = np.uint64(0)
+            for c in range(dim):
+                total += hashes[verts[nf, c]]
+            for c in range(dim):
+                if c == horizon_slot[h]:
+                    continue
+                key = total - hashes[verts[nf, c]]
+                at = key & mask
+                while True:
+                    i = int(at)
+                    other = table_owner[i]
+                    if other < 0:
+                        table_owner[i] = nf
+                        table_slot[i] = c
+                        table_key[i] = key
+                        break
+                    if other >= 0 and table_key[i] == key and nbrs[other, table_slot[i]] < 0:
+                        if not _same_ridge(verts[nf], c, verts[other], table_slot[i]):
+                            return (OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center,
+                                    signs, created)
+                        nbrs[nf, c] = other
+                        nbrs[other, table_slot[i]] = nf
+                        pairs += 1
+                        break
+                    at = (at + np.uint64(1)) & mask
+        if 2 * pairs != records:
+            return OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center, signs, created
+        # The points whose conflict facet is gone: onto a new facet they see (the ones built
+        # on that facet's ridges tried first), or inside.
+        conflict[apex] = -2
+        for j in range(count):
+            f = conflict[j]
+            if f < 0 or seen[f] != step or not heights[f] > _VISIBLE:
+                continue
+            pick = -1
+            best = 0.0
+            begin = first_new[f]
+            for t in range(horizon):
+                h = (begin + t) % horizon
+                nf = new[h]
+                value = -offsets[nf]
+                for c in range(dim):
+                    value += normals[nf, c] * points[j, c]
+                if value > _VISIBLE:
+                    pick = nf
+                    best = value
+                    break
+            conflict[j] = pick
+            height[j] = best
+        for h in range(horizon):
+            seen[new[h]] = -1
+    return OK, verts, nbrs, normals, offsets, alive[:used], center, signs, created
