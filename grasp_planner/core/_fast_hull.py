@@ -8,8 +8,8 @@ closure LP's optimum from the compiled simplex of :mod:`grasp_planner.core._clos
 return None when they cannot vouch for their answer, and evaluate_wrenches then takes the qhull
 and HiGHS path, which stays the oracle of the tests:
 
-- the hull: a failure status of the kernel (a flat set, a horizon that does not close, a facet
-  of the original set missed), a nearest hyperplane that some original point lies above by more
+- the hull: a failure status of the kernel (a flat set, a horizon that does not close, too
+  many facets), a nearest hyperplane that some original point lies above by more
   than :data:`SUPPORT_TOLERANCE`, a radius below :data:`MIN_RADIUS` (near the boundary, where
   qhull's hull tolerance decides), a volume that is not finite and positive;
 - the LP: any set that the simplex's certificates do not decide as in closure or as
@@ -43,9 +43,9 @@ SUPPORT_TOLERANCE = 1e-12
 #: Smallest relative radius the compiled hull reports; below it qhull decides (the hull
 #: tolerance of evaluate_wrenches is 1e-12).
 MIN_RADIUS = 1e-8
-#: Facets within this relative distance of the joggled hull's nearest one get their original
-#: hyperplane computed.
-WINDOW = 1e-6
+#: Smallest pivot ratio (smallest over largest pivot) of a facet's original vertices for its
+#: hyperplane to count for epsilon: a flat facet (coplanar original points) spans none.
+WELL_CONDITIONED = 1e-8
 #: Limit on the facets of a hull (beyond it: qhull).
 MAX_FACETS = 2_000_000
 
@@ -117,7 +117,7 @@ def joggle(count: int, dim: int) -> FloatArray:
 
 
 def hull_metrics(unit: FloatArray, need_epsilon: bool,
-                 max_facets: int = MAX_FACETS) -> Optional[HullMetrics]:
+                 max_facets: Optional[int] = None) -> Optional[HullMetrics]:
     """
     Metrics of conv(unit) for (N, n) wrenches of largest norm 1 spanning R^n affinely.
 
@@ -128,8 +128,8 @@ def hull_metrics(unit: FloatArray, need_epsilon: bool,
     need_epsilon : bool
         The caller uses epsilon (a closure grasp): radii below :data:`MIN_RADIUS` and an
         unsupported nearest hyperplane fall back; otherwise only the volume is checked.
-    max_facets : int
-        Facet limit of the hull (beyond it: None).
+    max_facets : int, optional
+        Facet limit of the hull (beyond it: None); :data:`MAX_FACETS` when omitted.
 
     Returns
     -------
@@ -146,7 +146,7 @@ def hull_metrics(unit: FloatArray, need_epsilon: bool,
 
 
 def nearest_facet(unit: FloatArray, supported: bool = True,
-                  max_facets: int = MAX_FACETS) -> Optional[HullMetrics]:
+                  max_facets: Optional[int] = None) -> Optional[HullMetrics]:
     """
     Metrics of conv(unit) as :func:`hull_metrics`, epsilon of either sign (no radius check).
 
@@ -162,7 +162,7 @@ def nearest_facet(unit: FloatArray, supported: bool = True,
     count, dim = points.shape
     jogged = points + joggle(count, dim)
     status, epsilon, normal, volume, facets, excess, _ = kernel.hull_metrics(
-        jogged, points, JOGGLE * math.sqrt(dim), WINDOW, max_facets)
+        jogged, points, WELL_CONDITIONED, MAX_FACETS if max_facets is None else max_facets)
     if status != kernel.OK:
         KERNELS.count(f'status {int(status)}')
         return None

@@ -5,14 +5,16 @@ Compiled wrench hull metrics (epsilon, volume, facets) through the hull of a jog
 position, so that every facet is a simplex) with :func:`grasp_planner.core._hull_build.build`
 and computes the answers on the ORIGINAL points, through the joggled hull's combinatorics:
 
-- every facet near the joggled hull's nearest one whose original vertices are affinely
-  independent spans a hyperplane of the original set; epsilon is the smallest distance from the
-  origin over those hyperplanes, oriented as the joggled facet, and the nearest one is checked
-  against every original point;
+- every facet whose original vertices are affinely independent (well conditioned) spans a
+  hyperplane of the original set; epsilon is the smallest distance from the origin over those
+  hyperplanes, oriented as the joggled facet, and the nearest one is checked against every
+  original point;
 - the volume is the signed sum of the cones from an interior point to the facets, with the
   original coordinates and the orientations of the joggled hull: a closed oriented triangulated
   surface keeps its enclosed volume when its vertices move back onto the original hull's
-  boundary.
+  boundary (flat facets, those of coplanar original points, add nothing).
+
+One elimination per facet gives both: the cofactor vector of its vertices' differences.
 
 A failure code instead of an answer makes the caller (:mod:`grasp_planner.core._fast_hull`)
 use qhull, which stays the oracle.
@@ -22,14 +24,7 @@ numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`
 
 from __future__ import annotations
 
-from grasp_planner.core._hull_build import (
-    BROKEN_ADJACENCY,
-    build,
-    cone_determinant,
-    NO_FACET,
-    OK,
-    plane,
-)
+from grasp_planner.core._hull_build import BROKEN_ADJACENCY, build, NO_FACET, OK
 import numba
 import numpy as np
 
@@ -39,82 +34,143 @@ _JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 
 @numba.njit(**_JIT)
-def hull_metrics(jogged: np.ndarray, points: np.ndarray, joggle: float, window: float,
+def _cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.ndarray,
+                     rhs: np.ndarray, normal: np.ndarray) -> float:
+    """
+    Fill ``normal`` with the cofactor vector N of the facet's differences; return the ratio.
+
+    ``N`` satisfies ``det[y; v_1 - v_0; ...; v_{d-1} - v_0] = y . N`` for every y: it is normal
+    to the facet, ``|N|`` is (d - 1)! times its area, and ``(v_0 - c) . N`` is the cone
+    determinant ``det[v_i - c]``. Computed as ``(-1)^free det(B) x``: ``x`` the null vector
+    with ``x[free] = 1``, B the differences without column ``free`` (the column of the joggled
+    normal's largest entry, so that B is well conditioned for a facet that is not flat),
+    factored with partial pivoting. Returns the smallest over the largest pivot (0 when flat).
+    """
+    dim = points.shape[1]
+    rows = dim - 1
+    base = verts[0]
+    for r in range(rows):
+        column = 0
+        for c in range(dim):
+            value = points[verts[r + 1], c] - points[base, c]
+            if c == free:
+                rhs[r] = -value
+            else:
+                block[r, column] = value
+                column += 1
+    det = 1.0 if free % 2 == 0 else -1.0
+    largest = 0.0
+    smallest = np.inf
+    for k in range(rows):
+        pivot_row = k
+        best = abs(block[k, k])
+        for r in range(k + 1, rows):
+            if abs(block[r, k]) > best:
+                best = abs(block[r, k])
+                pivot_row = r
+        largest = max(largest, best)
+        smallest = min(smallest, best)
+        if best == 0.0:
+            for c in range(dim):
+                normal[c] = 0.0
+            return 0.0
+        if pivot_row != k:
+            for c in range(rows):
+                block[k, c], block[pivot_row, c] = block[pivot_row, c], block[k, c]
+            rhs[k], rhs[pivot_row] = rhs[pivot_row], rhs[k]
+            det = -det
+        pivot = block[k, k]
+        det *= pivot
+        for r in range(k + 1, rows):
+            factor = block[r, k] / pivot
+            if factor != 0.0:
+                for c in range(k + 1, rows):
+                    block[r, c] -= factor * block[k, c]
+                rhs[r] -= factor * rhs[k]
+    for k in range(rows - 1, -1, -1):
+        total = rhs[k]
+        for c in range(k + 1, rows):
+            total -= block[k, c] * rhs[c]
+        rhs[k] = total / block[k, k]
+    column = 0
+    for c in range(dim):
+        if c == free:
+            normal[c] = det
+        else:
+            normal[c] = det * rhs[column]
+            column += 1
+    return smallest / largest
+
+
+@numba.njit(**_JIT)
+def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float,
                  max_facets: int) -> tuple[int, float, np.ndarray, float, int, float, int]:
     """
     Hull metrics of ``points`` through the hull of their joggled copy ``jogged``.
 
-    ``joggle`` bounds the distance between a point and its joggled copy; ``window`` (>= 0) is
-    how far above the joggled hull's nearest facet a facet's original hyperplane is computed.
+    A facet counts for epsilon when the pivot ratio of its original vertices' differences is
+    at least ``well_conditioned`` (a flat facet spans no hyperplane).
 
     Returns
     -------
     status : OK or a failure code
-    epsilon : the smallest origin distance over the original hyperplanes of the joggled
-        facets in the window (negative when the origin is outside)
+    epsilon : the smallest origin distance over the well-conditioned facets' original
+        hyperplanes, oriented as the joggled facets (negative when the origin is outside)
     normal : (d,) outward unit normal of that hyperplane
-    volume : volume of conv(points), from the joggled triangulation
+    volume : volume of conv(points): the cone determinants of the original facets, signed by
+        the joggled hull's orientations, summed
     facets : number of facets of the joggled hull
     excess : largest distance of an original point above that hyperplane (<= 0 when it
-        supports the set)
+        supports the set, as the true nearest facet's does)
     created : number of facets built on the way (a measure of the work)
-
-    The true epsilon lies in ``[jogged nearest - joggle, epsilon + max(excess, 0)]``; the status
-    is not OK (NO_FACET) when ``epsilon`` exceeds the joggled nearest by more than
-    ``2 joggle`` (a facet of the original set missed), so that an OK answer with ``excess``
-    near 0 is within ``3 joggle`` of the true one, and equal to it when the nearest facet's
-    original vertices are affinely independent.
 
     """
     count, dim = points.shape
-    status, verts, nbrs, normals, offsets, alive, center, signs, created = build(
-        jogged, max_facets)
+    status, verts, nbrs, normals, _, alive, center, signs, created = build(jogged, max_facets)
     normal = np.zeros(dim)
     if status != OK:
         return status, 0.0, normal, 0.0, 0, 0.0, created
-    total = alive.shape[0]
-    matrix = np.empty((dim - 1, dim))
-    order = np.empty(dim, dtype=np.int64)
-    x = np.empty(dim)
-    square = np.empty((dim, dim))
-    candidate = np.empty(dim)
+    block = np.empty((dim - 1, dim - 1))
+    rhs = np.empty(dim - 1)
+    cofactors = np.empty(dim)
     volume = 0.0
-    nearest = np.inf
+    epsilon = np.inf
     facets = 0
-    for f in range(total):
+    for f in range(alive.shape[0]):
         if not alive[f]:
             continue
         facets += 1
-        nearest = min(nearest, offsets[f])
-        # Closed adjacency: every neighbour is live and points back.
+        # Closed adjacency: every neighbour is live.
         for s in range(dim):
             g = nbrs[f, s]
             if g < 0 or not alive[g]:
                 return BROKEN_ADJACENCY, 0.0, normal, 0.0, 0, 0.0, created
-            back = False
-            for c in range(dim):
-                if nbrs[g, c] == f:
-                    back = True
-            if not back:
-                return BROKEN_ADJACENCY, 0.0, normal, 0.0, 0, 0.0, created
-        volume += signs[f] * cone_determinant(points, verts[f], center, square)
-    epsilon = np.inf
-    for f in range(total):
-        if not alive[f] or offsets[f] > nearest + window:
-            continue
-        offset, ratio = plane(points, verts[f], candidate, matrix, order, x)
-        if ratio == 0.0:
-            continue
+        free = 0
+        for c in range(1, dim):
+            if abs(normals[f, c]) > abs(normals[f, free]):
+                free = c
+        ratio = _cofactor_normal(points, verts[f], free, block, rhs, cofactors)
+        cone = 0.0
         agree = 0.0
+        length = 0.0
         for c in range(dim):
-            agree += candidate[c] * normals[f, c]
-        if agree < 0.0:
-            offset = -offset
+            cone += (points[verts[f, 0], c] - center[c]) * cofactors[c]
+            agree += cofactors[c] * normals[f, c]
+            length += cofactors[c] * cofactors[c]
+        volume += signs[f] * cone
+        if ratio < well_conditioned or not length > 0.0:
+            continue
+        length = np.sqrt(length) if agree > 0.0 else -np.sqrt(length)
+        offset = 0.0
+        for v in range(dim):
+            for c in range(dim):
+                offset += cofactors[c] * points[verts[f, v], c]
+        offset /= dim * length
         if offset < epsilon:
             epsilon = offset
             for c in range(dim):
-                normal[c] = candidate[c] if agree >= 0.0 else -candidate[c]
-    if facets == 0 or not epsilon <= nearest + 2.0 * joggle:
+                normal[c] = cofactors[c] / length
+    if facets == 0 or not epsilon < np.inf:
         return NO_FACET, 0.0, normal, 0.0, facets, 0.0, created
     excess = -np.inf
     for j in range(count):
