@@ -142,21 +142,6 @@ def cone_determinant(points: np.ndarray, verts: np.ndarray, center: np.ndarray,
 
 
 @numba.njit(**_JIT)
-def _same_ridge(a: np.ndarray, skip_a: int, b: np.ndarray, skip_b: int) -> bool:
-    for i in range(a.shape[0]):
-        if i == skip_a:
-            continue
-        found = False
-        for j in range(b.shape[0]):
-            if j != skip_b and b[j] == a[i]:
-                found = True
-                break
-        if not found:
-            return False
-    return True
-
-
-@numba.njit(**_JIT)
 def _initial_simplex(points: np.ndarray, chosen: np.ndarray) -> bool:
     """Pick d + 1 points spanning a large simplex (greedy Gram-Schmidt); False if flat."""
     count, dim = points.shape
@@ -258,12 +243,19 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
     for k in range(dim + 1):
         for c in range(dim):
             center[c] += points[chosen[k], c] / (dim + 1)
+    # Two independent 64-bit hashes per point (splitmix64 of 2j + 1 and 2j + 2): a ridge's
+    # key sums the first over its vertices, and a match must agree on the sum of the second.
     hashes = np.empty(count, dtype=np.uint64)
-    for j in range(count):
+    checks = np.empty(count, dtype=np.uint64)
+    for j in range(2 * count):
         z = np.uint64(j + 1) * np.uint64(0x9E3779B97F4A7C15)
         z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
         z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        hashes[j] = z ^ (z >> np.uint64(31))
+        z = z ^ (z >> np.uint64(31))
+        if j % 2 == 0:
+            hashes[j // 2] = z
+        else:
+            checks[j // 2] = z
     for i in range(dim + 1):
         pos = 0
         for k in range(dim + 1):
@@ -451,16 +443,20 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
         table_owner = np.full(size, -1, dtype=np.int64)
         table_slot = np.empty(size, dtype=np.int64)
         table_key = np.empty(size, dtype=np.uint64)
+        table_check = np.empty(size, dtype=np.uint64)
         pairs = 0
         for h in range(horizon):
             nf = new[h]
             total = np.uint64(0)
+            total_check = np.uint64(0)
             for c in range(dim):
                 total += hashes[verts[nf, c]]
+                total_check += checks[verts[nf, c]]
             for c in range(dim):
                 if c == horizon_slot[h]:
                     continue
                 key = total - hashes[verts[nf, c]]
+                check = total_check - checks[verts[nf, c]]
                 at = key & mask
                 while True:
                     i = int(at)
@@ -469,9 +465,10 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
                         table_owner[i] = nf
                         table_slot[i] = c
                         table_key[i] = key
+                        table_check[i] = check
                         break
-                    if other >= 0 and table_key[i] == key and nbrs[other, table_slot[i]] < 0:
-                        if not _same_ridge(verts[nf], c, verts[other], table_slot[i]):
+                    if table_key[i] == key and nbrs[other, table_slot[i]] < 0:
+                        if table_check[i] != check:
                             return (OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center,
                                     signs, created)
                         nbrs[nf, c] = other

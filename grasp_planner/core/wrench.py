@@ -69,7 +69,12 @@ def contact_primitive_wrenches(contact: Contact, center_of_mass: FloatArray,
     if contact.dim == 2:
         torques = torque_scale * cross2(lever[np.newaxis, :], forces)
     else:
-        torques = torque_scale * np.cross(lever, forces)
+        # lever x forces, written out as np.cross computes it (the same products and
+        # differences, bit for bit) without its axis handling, which costs more here.
+        x, y, z = lever
+        torques = torque_scale * np.stack([y * forces[:, 2] - z * forces[:, 1],
+                                           z * forces[:, 0] - x * forces[:, 2],
+                                           x * forces[:, 1] - y * forces[:, 0]], axis=1)
     return model_of(contact).primitive_wrenches(contact, forces, torques, torque_scale)
 
 
