@@ -225,8 +225,8 @@ def quality_table(repeats: int) -> str:
     from grasp_planner.core import evaluate_grasp
 
     lines = ['| k | m | wrenches | evaluate_grasp [ms] | ConvexHull + LP [ms] | ratio | '
-             '|epsilon - baseline| |',
-             '|---|---|---|---|---|---|---|']
+             '|epsilon - baseline| | volume rel. difference | facets (ours / qhull) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for count in CONTACT_COUNTS:
         grasp = sphere_grasp(count)
         for edges in CONE_EDGES:
@@ -234,11 +234,15 @@ def quality_table(repeats: int) -> str:
                 [lambda g: evaluate_grasp(g, edges), lambda g: baseline_quality(g, edges)],
                 [grasp] * 3, repeats)
             quality = evaluate_grasp(grasp, edges)
-            closure, epsilon, _ = baseline_quality(grasp, edges)
+            closure, epsilon, volume = baseline_quality(grasp, edges)
             assert quality.force_closure == closure
+            wrenches, _ = primitive_wrenches(grasp, edges)
+            facets = ConvexHull(wrenches).simplices.shape[0]
             lines.append(f'| {count} | {edges} | {count * edges} | {ours * 1e3:.2f} | '
                          f'{plain * 1e3:.2f} | {plain / ours:.2f} | '
-                         f'{abs(quality.epsilon - epsilon):.1e} |')
+                         f'{abs(quality.epsilon - epsilon):.1e} | '
+                         f'{abs(quality.volume / volume - 1.0):.1e} | '
+                         f'{quality.num_facets} / {facets} |')
     return '\n'.join(lines)
 
 
@@ -313,7 +317,12 @@ def run(quick: bool = False) -> str:
         '### Force closure and quality: `evaluate_grasp`',
         '',
         'Baseline: `scipy.optimize.linprog` (HiGHS) closure LP plus `scipy.spatial.ConvexHull` '
-        'on the primitive wrenches, on every call.',
+        'on the primitive wrenches, on every call. `evaluate_grasp` runs the compiled closure '
+        'simplex and the compiled hull of a joggled copy, its metrics on the original wrenches '
+        '(docs/core.md); its facets are those of the joggled hull, which triangulates the '
+        'coplanar facets qhull merges. Issue 18 target 1: ratio at least 5, same decisions, '
+        'epsilon and volume within 1e-9 relative. The first call in a process loads the '
+        'compiled kernels (not timed here).',
         '',
         quality_table(repeats),
         '',

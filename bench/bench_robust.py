@@ -17,6 +17,7 @@ from typing import Callable
 
 from bench.baselines import closure_lp
 from grasp_planner.core import Contact, evaluate_grasp, Grasp, primitive_wrenches
+from grasp_planner.core._fast_hull import oracle_path
 from grasp_planner.core.robust import perturbed_grasps, robust_quality, Uncertainty
 import numpy as np
 
@@ -110,9 +111,14 @@ def run(quick: bool = False) -> str:
         '`perturbed_grasps` (the same answers); "draw" is `perturbed_grasps` alone. '
         'Command: `.venv/bin/python -m bench.bench_robust` (or `make bench`).',
         '',
+        'The "qhull path" is the same `robust_quality` with the compiled hull and closure LP '
+        'switched off (`grasp_planner.core._fast_hull.oracle_path`: qhull and HiGHS, as before '
+        'issue 18); issue 18 target 3b asks for a ratio of at least 4. "Same" compares the '
+        'two: identical closure per sample, epsilons within 1e-9 relative.',
+        '',
         '| grasp and noise | P(force closure) | robust_quality [samples/s] | '
-        'plain loop [samples/s] | draw [samples/s] |',
-        '|---|---|---|---|---|',
+        'plain loop [samples/s] | draw [samples/s] | qhull path [samples/s] | ratio | same |',
+        '|---|---|---|---|---|---|---|---|',
     ]
     for name, grasp, uncertainty in CASES:
         result = robust_quality(grasp, uncertainty, samples, seed=0)
@@ -122,8 +128,15 @@ def run(quick: bool = False) -> str:
                               repeats)
         draw = median_seconds(lambda: perturbed_grasps(grasp, uncertainty, samples, 0),
                               repeats)
+        with oracle_path():
+            before = robust_quality(grasp, uncertainty, samples, seed=0)
+            old = median_seconds(lambda: robust_quality(grasp, uncertainty, samples, 0),
+                                 repeats)
+        same = (np.array_equal(before.force_closure, result.force_closure)
+                and np.allclose(result.epsilons, before.epsilons, rtol=1e-9, atol=0.0))
         lines.append(f'| {name} | {result.p_force_closure:.2f} | {samples / fast:.0f} | '
-                     f'{samples / loop:.0f} | {samples / draw:.0f} |')
+                     f'{samples / loop:.0f} | {samples / draw:.0f} | {samples / old:.0f} | '
+                     f'{old / fast:.1f} | {"yes" if same else "**no**"} |')
     lines.append('')
     lines += closure_only_section(quick)
     return '\n'.join(lines)

@@ -25,11 +25,12 @@ cannot load them every call takes the oracle path.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 import functools
 import math
 import threading
-from typing import Any, Optional
+from typing import Any, Iterator, Optional
 
 from grasp_planner.core._typing import FloatArray
 import numpy as np
@@ -105,6 +106,21 @@ class _Kernels:
 
 #: The kernels of the process.
 KERNELS = _Kernels()
+
+
+@contextlib.contextmanager
+def oracle_path() -> Iterator[None]:
+    """
+    Make evaluate_wrenches take the qhull and HiGHS path inside the block (benchmarks, tests).
+
+    Not thread-safe: it swaps the kernels of the process for none while the block runs.
+    """
+    saved = KERNELS.get
+    KERNELS.get = lambda: (None, None)  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        KERNELS.get = saved  # type: ignore[method-assign]
 
 
 @functools.lru_cache(maxsize=64)

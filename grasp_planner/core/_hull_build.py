@@ -291,6 +291,12 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
     first_new = np.empty(cap, dtype=np.int64)
     free = np.empty(cap, dtype=np.int64)
     free_count = 0
+    # The ridge table, reused from step to step: a slot is taken when its stamp is the step.
+    table_stamp = np.full(64, -1, dtype=np.int64)
+    table_owner = np.empty(64, dtype=np.int64)
+    table_slot = np.empty(64, dtype=np.int64)
+    table_key = np.empty(64, dtype=np.uint64)
+    table_check = np.empty(64, dtype=np.uint64)
     for step in range(count):
         apex = -1
         top = 0.0
@@ -436,14 +442,16 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
         # The ridges through the apex, matched in pairs by a hash of their other vertices
         # (open addressing).
         records = horizon * (dim - 1)
-        size = 4
-        while size < 2 * records:
-            size *= 2
-        mask = np.uint64(size - 1)
-        table_owner = np.full(size, -1, dtype=np.int64)
-        table_slot = np.empty(size, dtype=np.int64)
-        table_key = np.empty(size, dtype=np.uint64)
-        table_check = np.empty(size, dtype=np.uint64)
+        if table_stamp.shape[0] < 2 * records:
+            size = table_stamp.shape[0]
+            while size < 2 * records:
+                size *= 2
+            table_stamp = np.full(size, -1, dtype=np.int64)
+            table_owner = np.empty(size, dtype=np.int64)
+            table_slot = np.empty(size, dtype=np.int64)
+            table_key = np.empty(size, dtype=np.uint64)
+            table_check = np.empty(size, dtype=np.uint64)
+        mask = np.uint64(table_stamp.shape[0] - 1)
         pairs = 0
         for h in range(horizon):
             nf = new[h]
@@ -460,13 +468,14 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
                 at = key & mask
                 while True:
                     i = int(at)
-                    other = table_owner[i]
-                    if other < 0:
+                    if table_stamp[i] != step:
+                        table_stamp[i] = step
                         table_owner[i] = nf
                         table_slot[i] = c
                         table_key[i] = key
                         table_check[i] = check
                         break
+                    other = table_owner[i]
                     if table_key[i] == key and nbrs[other, table_slot[i]] < 0:
                         if table_check[i] != check:
                             return (OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center,
