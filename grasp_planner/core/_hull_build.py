@@ -17,6 +17,7 @@ numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`
 
 from __future__ import annotations
 
+from grasp_planner.core._hull_linalg import cone_determinant, plane
 import numba
 import numpy as np
 
@@ -38,107 +39,6 @@ _FLAT = 1e-13
 #: Largest factor by which the update of a new facet's hyperplane from the two at its
 #: horizon ridge may amplify their errors (above it, it is recomputed from its vertices).
 _AMPLIFICATION = 1e3
-
-
-@numba.njit(**_JIT)
-def plane(points: np.ndarray, verts: np.ndarray, normal: np.ndarray,
-          matrix: np.ndarray, order: np.ndarray, x: np.ndarray) -> tuple[float, float]:
-    """
-    Fill ``normal`` with the unit normal of the hyperplane through points[verts].
-
-    Gaussian elimination with full pivoting of the (d - 1, d) differences (in the scratch
-    ``matrix``, ``order`` and ``x``); returns (offset, smallest / largest pivot), the ratio 0
-    for affinely dependent vertices.
-    """
-    dim = points.shape[1]
-    rows = dim - 1
-    base = verts[0]
-    for r in range(rows):
-        for c in range(dim):
-            matrix[r, c] = points[verts[r + 1], c] - points[base, c]
-    for c in range(dim):
-        order[c] = c
-    largest = 0.0
-    smallest = np.inf
-    for k in range(rows):
-        best = -1.0
-        pr = k
-        pc = k
-        for r in range(k, rows):
-            for c in range(k, dim):
-                value = abs(matrix[r, order[c]])
-                if value > best:
-                    best = value
-                    pr = r
-                    pc = c
-        if pr != k:
-            for c in range(dim):
-                matrix[k, c], matrix[pr, c] = matrix[pr, c], matrix[k, c]
-        if pc != k:
-            order[k], order[pc] = order[pc], order[k]
-        largest = max(largest, best)
-        smallest = min(smallest, best)
-        if best == 0.0:
-            for c in range(dim):
-                normal[c] = 0.0
-            return 0.0, 0.0
-        pivot = matrix[k, order[k]]
-        for r in range(k + 1, rows):
-            factor = matrix[r, order[k]] / pivot
-            if factor != 0.0:
-                for c in range(k, dim):
-                    matrix[r, order[c]] -= factor * matrix[k, order[c]]
-    # The free column is order[dim - 1]: x[free] = 1, back substitution for the others.
-    for c in range(dim):
-        x[c] = 0.0
-    x[order[rows]] = 1.0
-    for k in range(rows - 1, -1, -1):
-        total = 0.0
-        for c in range(k + 1, dim):
-            total += matrix[k, order[c]] * x[order[c]]
-        x[order[k]] = -total / matrix[k, order[k]]
-    length = 0.0
-    for c in range(dim):
-        length += x[c] * x[c]
-    length = np.sqrt(length)
-    offset = 0.0
-    for c in range(dim):
-        normal[c] = x[c] / length
-    for v in range(dim):
-        for c in range(dim):
-            offset += normal[c] * points[verts[v], c]
-    return offset / dim, smallest / largest
-
-
-@numba.njit(**_JIT)
-def cone_determinant(points: np.ndarray, verts: np.ndarray, center: np.ndarray,
-                     matrix: np.ndarray) -> float:
-    """Return det[points[verts] - center] (rows), by partial pivoting in the scratch matrix."""
-    dim = points.shape[1]
-    for r in range(dim):
-        for c in range(dim):
-            matrix[r, c] = points[verts[r], c] - center[c]
-    det = 1.0
-    for k in range(dim):
-        pr = k
-        best = abs(matrix[k, k])
-        for r in range(k + 1, dim):
-            if abs(matrix[r, k]) > best:
-                best = abs(matrix[r, k])
-                pr = r
-        if best == 0.0:
-            return 0.0
-        if pr != k:
-            for c in range(dim):
-                matrix[k, c], matrix[pr, c] = matrix[pr, c], matrix[k, c]
-            det = -det
-        pivot = matrix[k, k]
-        det *= pivot
-        for r in range(k + 1, dim):
-            factor = matrix[r, k] / pivot
-            for c in range(k + 1, dim):
-                matrix[r, c] -= factor * matrix[k, c]
-    return det
 
 
 @numba.njit(**_JIT)

@@ -25,81 +25,13 @@ numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`
 from __future__ import annotations
 
 from grasp_planner.core._hull_build import BROKEN_ADJACENCY, build, NO_FACET, OK
+from grasp_planner.core._hull_linalg import cofactor_normal
 import numba
 import numpy as np
 
 __all__ = ['hull_metrics', 'OK']
 
 _JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
-
-
-@numba.njit(**_JIT)
-def _cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.ndarray,
-                     rhs: np.ndarray, normal: np.ndarray) -> float:
-    """
-    Fill ``normal`` with the cofactor vector N of the facet's differences; return the ratio.
-
-    ``N`` satisfies ``det[y; v_1 - v_0; ...; v_{d-1} - v_0] = y . N`` for every y: it is normal
-    to the facet, ``|N|`` is (d - 1)! times its area, and ``(v_0 - c) . N`` is the cone
-    determinant ``det[v_i - c]``. Computed as ``(-1)^free det(B) x``: ``x`` the null vector
-    with ``x[free] = 1``, B the differences without column ``free`` (the column of the joggled
-    normal's largest entry, so that B is well conditioned for a facet that is not flat),
-    factored with partial pivoting. Returns the smallest over the largest pivot (0 when flat).
-    """
-    dim = points.shape[1]
-    rows = dim - 1
-    base = verts[0]
-    for r in range(rows):
-        column = 0
-        for c in range(dim):
-            value = points[verts[r + 1], c] - points[base, c]
-            if c == free:
-                rhs[r] = -value
-            else:
-                block[r, column] = value
-                column += 1
-    det = 1.0 if free % 2 == 0 else -1.0
-    largest = 0.0
-    smallest = np.inf
-    for k in range(rows):
-        pivot_row = k
-        best = abs(block[k, k])
-        for r in range(k + 1, rows):
-            if abs(block[r, k]) > best:
-                best = abs(block[r, k])
-                pivot_row = r
-        largest = max(largest, best)
-        smallest = min(smallest, best)
-        if best == 0.0:
-            for c in range(dim):
-                normal[c] = 0.0
-            return 0.0
-        if pivot_row != k:
-            for c in range(rows):
-                block[k, c], block[pivot_row, c] = block[pivot_row, c], block[k, c]
-            rhs[k], rhs[pivot_row] = rhs[pivot_row], rhs[k]
-            det = -det
-        pivot = block[k, k]
-        det *= pivot
-        for r in range(k + 1, rows):
-            factor = block[r, k] / pivot
-            if factor != 0.0:
-                for c in range(k + 1, rows):
-                    block[r, c] -= factor * block[k, c]
-                rhs[r] -= factor * rhs[k]
-    for k in range(rows - 1, -1, -1):
-        total = rhs[k]
-        for c in range(k + 1, rows):
-            total -= block[k, c] * rhs[c]
-        rhs[k] = total / block[k, k]
-    column = 0
-    for c in range(dim):
-        if c == free:
-            normal[c] = det
-        else:
-            normal[c] = det * rhs[column]
-            column += 1
-    return smallest / largest
 
 
 @numba.njit(**_JIT)
@@ -149,7 +81,7 @@ def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float
         for c in range(1, dim):
             if abs(normals[f, c]) > abs(normals[f, free]):
                 free = c
-        ratio = _cofactor_normal(points, verts[f], free, block, rhs, cofactors)
+        ratio = cofactor_normal(points, verts[f], free, block, rhs, cofactors)
         cone = 0.0
         agree = 0.0
         length = 0.0
