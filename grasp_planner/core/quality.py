@@ -14,15 +14,18 @@ end (epsilon by ``R``, volume by ``R**n``).
 
 - Force closure follows Theorem 5.2.3: at least ``n + 1`` primitive wrenches, numerical rank
   ``n`` and a strictly positive combination summing to zero. The last condition is the linear
-  program (HiGHS) ``max t  s.t.  W^T beta = 0, sum beta = 1, beta_k >= t / N``. Its optimum
+  program ``max t  s.t.  W^T beta = 0, sum beta = 1, beta_k >= t / N`` (the compiled simplex of
+  :mod:`grasp_planner.core._fast_hull` where it certifies its answer, HiGHS otherwise). Its optimum
   ``t*`` in ``[0, 1]`` (the smallest weight of the best combination relative to the mean
   weight ``1 / N``) is reported as ``closure_margin``; the LP is infeasible (margin 0) when
   the origin lies outside the wrench hull.
-- For closure grasps the wrench hull is built with qhull (``scipy.spatial.ConvexHull``):
-  epsilon is the smallest distance from the origin to a facet plane, the weakest direction is
-  minus that facet's outward unit normal, and the volume is the hull's volume. The volume is
-  also computed for grasps that are not in closure, whenever the wrenches span ``R^n``
-  affinely.
+- The wrench hull is the compiled one of :mod:`grasp_planner.core._fast_hull` (a hull of a
+  fixed joggled copy, its metrics on the original wrenches, checked), or qhull
+  (``scipy.spatial.ConvexHull``) wherever that falls back; qhull and HiGHS are the oracle of
+  the tests (``_evaluate(..., compiled=False)``). Epsilon is the smallest distance from the
+  origin to a facet plane, the weakest direction is minus that facet's outward unit normal,
+  and the volume is the hull's volume. The volume is also computed for grasps that are not in
+  closure, whenever the wrenches span ``R^n`` affinely.
 
 The two tests agree up to the tolerances. With ``sigma`` the smallest singular value of the
 (N, n) matrix ``W``, the LP optimum ``t*`` and the hull radius ``epsilon`` satisfy
@@ -122,7 +125,8 @@ class GraspQuality:
     num_wrenches : int
         N, the number of primitive wrenches.
     num_facets : int
-        Number of (triangulated) facets of the wrench hull; 0 when no hull was built.
+        Number of (triangulated) facets of the wrench hull; 0 when no hull was built. The
+        compiled hull triangulates a facet of coplanar wrenches into more simplices than qhull.
     wrench_scale : float
         R = max_k ||w_k||, the scale the tolerances are relative to.
 
