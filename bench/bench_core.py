@@ -222,7 +222,10 @@ class CvxpyForces:
 
 def quality_table(repeats: int) -> str:
     """Time evaluate_grasp against ConvexHull + linprog; return a markdown table."""
-    from grasp_planner.core import evaluate_grasp
+    from grasp_planner.core import _fast_hull, evaluate_grasp
+
+    # The compiled hull loads in the background; until then evaluate_grasp is qhull's.
+    assert _fast_hull.KERNELS.wait(), _fast_hull.KERNELS.error
 
     lines = ['| k | m | wrenches | evaluate_grasp [ms] | ConvexHull + LP [ms] | ratio | '
              '|epsilon - baseline| | volume rel. difference | facets (ours / qhull) |',
@@ -321,8 +324,8 @@ def run(quick: bool = False) -> str:
         'simplex and the compiled hull of a joggled copy, its metrics on the original wrenches '
         '(docs/core.md); its facets are those of the joggled hull, which triangulates the '
         'coplanar facets qhull merges. Issue 18 target 1: ratio at least 5, same decisions, '
-        'epsilon and volume within 1e-9 relative. The first call in a process loads the '
-        'compiled kernels (not timed here).',
+        'epsilon and volume within 1e-9 relative. The compiled kernels load on a background '
+        'thread (until then evaluate_grasp is the qhull path); the table waits for them first.',
         '',
         quality_table(repeats),
         '',

@@ -17,7 +17,7 @@ from typing import Callable
 
 from bench.baselines import closure_lp
 from grasp_planner.core import Contact, evaluate_grasp, Grasp, primitive_wrenches
-from grasp_planner.core._fast_hull import oracle_path
+from grasp_planner.core._fast_hull import KERNELS, oracle_path
 from grasp_planner.core.robust import perturbed_grasps, robust_quality, Uncertainty
 import numpy as np
 
@@ -103,6 +103,8 @@ def run(quick: bool = False) -> str:
     ``quick``: few samples and repeats: checks that the script runs, not a measurement.
     """
     samples, repeats = (20, 1) if quick else (200, 3)
+    # The compiled hull loads in the background; until then evaluate_grasp is qhull's.
+    assert KERNELS.wait(), KERNELS.error
     lines = [
         '## Robust evaluation (P(force closure) by sampling)',
         '',

@@ -21,6 +21,19 @@ settings.register_profile('explore', derandomize=False)
 settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'repeatable'))
 
 
+@pytest.fixture(scope='session', autouse=True)
+def compiled_wrench_hull():
+    """
+    Load the compiled wrench hull before the first test.
+
+    Until it is loaded evaluate_grasp answers from qhull (the same answers to roundoff); a test
+    comparing two evaluations bit for bit must not see the switch between them.
+    """
+    from grasp_planner.core import _fast_hull
+
+    _fast_hull.KERNELS.wait()
+
+
 @pytest.fixture
 def harness(request):
     """

@@ -17,10 +17,13 @@ and HiGHS path, which stays the oracle of the tests:
   margin); those answers are the ones HiGHS gives, t* to roundoff and 0.0.
 
 The joggle is a fixed array per shape (seeded uniform noise of size :data:`JOGGLE`), so the
-answers depend on the input only, never on the machine or on earlier calls. The kernels are
-numba code cached on disk: the first call in a process loads them (about 1 s), the first call
-after an installation or a change of the kernels compiles them (tens of seconds); when numba
-cannot load them every call takes the oracle path.
+answers depend on the input only, never on the machine. The kernels are numba code cached on
+disk, loaded on a background thread that the first evaluation (or
+:func:`grasp_planner.core.load_force_kernel`, which a planner calls at start-up) starts: about
+1 s from the cache, about 20 s when it compiles them (once per installation and change of the
+kernels). Until then, and for good when numba cannot load them, every call takes the oracle
+path, whose answers agree to roundoff (``num_facets`` is qhull's count then, and a tie between
+facets may pick another weakest direction).
 """
 
 from __future__ import annotations
@@ -69,34 +72,60 @@ class HullMetrics:
 
 class _Kernels:
     """
-    The compiled hull and LP, imported once per process, and how often they fell back.
+    The compiled hull and LP, loaded once per process on a background thread.
 
-    Importing them imports numba (which importing the core must not) and loads them from
-    numba's cache or compiles them. The counts of fallbacks by reason are the only other
-    state: diagnostics, never an input to an answer.
+    Loading imports numba (which importing the core must not) and loads the kernels from
+    numba's cache or compiles them, then runs each once on a small set. Until that is done
+    :meth:`get` returns no kernels and evaluate_wrenches takes the qhull and HiGHS path (the
+    same answers to roundoff), as ForceOptimizer solves with Clarabel while its kernel loads,
+    so that a first plan never waits for a compiler. :meth:`wait` waits for them. The counts
+    of fallbacks by reason are the only other state: diagnostics, never an input to an answer.
     """
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._loaded = False
+        self._ready = threading.Event()
+        self._thread: Optional[threading.Thread] = None
         self._hull: Any = None
         self._lp: Any = None
         self.error: Optional[BaseException] = None
         self.fallbacks: dict[str, int] = {}
 
     def get(self) -> tuple[Any, Any]:
-        """Return (hull kernel module, LP kernel module), or (None, None) if unavailable."""
-        if not self._loaded:
-            with self._lock:
-                if not self._loaded:
-                    try:
-                        from grasp_planner.core import _closure_lp, _hull_kernel
+        """Return (hull kernel module, LP kernel module), or (None, None) until they load."""
+        if self._ready.is_set():
+            return self._hull, self._lp
+        self.start()
+        return None, None
 
-                        self._hull, self._lp = _hull_kernel, _closure_lp
-                    except Exception as error:  # noqa: B902 - numba raises anything
-                        self.error = error
-                    self._loaded = True
-        return self._hull, self._lp
+    def wait(self, timeout: Optional[float] = None) -> bool:
+        """Start loading if needed and wait for it; True when the kernels are usable."""
+        self.start()
+        return self._ready.wait(timeout) and self._hull is not None
+
+    def start(self) -> None:
+        """Start loading the kernels on their thread (once per process)."""
+        with self._lock:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._load, daemon=True,
+                                                name='grasp_planner_wrench_hull')
+                self._thread.start()
+
+    def _load(self) -> None:
+        try:
+            from grasp_planner.core import _closure_lp, _hull_kernel
+
+            # One call each compiles (or loads) every function they reach.
+            unit = np.vstack([np.eye(6), -np.eye(6)])
+            _hull_kernel.hull_metrics(unit + joggle(12, 6), unit, WELL_CONDITIONED, MAX_FACETS)
+            _closure_lp.decide_batch(unit[np.newaxis], np.array([12.0]), np.ones(1),
+                                     _DECISIVE_MARGIN, _MAX_ZERO_MARGIN, _MAX_RESIDUAL,
+                                     _MIN_CERTIFIED_RADIUS)
+            self._hull, self._lp = _hull_kernel, _closure_lp
+        except Exception as error:  # noqa: B902 - numba and its compiler raise anything
+            self.error = error
+        finally:
+            self._ready.set()
 
     def count(self, reason: str) -> None:
         """Count one fallback to the oracle path."""
@@ -172,7 +201,7 @@ def nearest_facet(unit: FloatArray, supported: bool = True,
     """
     kernel, _ = KERNELS.get()
     if kernel is None:
-        KERNELS.count('unavailable')
+        KERNELS.count('not loaded')
         return None
     points = np.ascontiguousarray(unit, dtype=np.float64)
     count, dim = points.shape

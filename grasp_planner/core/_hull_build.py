@@ -42,6 +42,25 @@ _AMPLIFICATION = 1e3
 
 
 @numba.njit(**_JIT)
+def _residual(points: np.ndarray, j: int, first: int, basis: np.ndarray, rows: int,
+              residual: np.ndarray) -> float:
+    """Fill ``residual`` with points[j] - points[first] minus its part in basis[:rows]."""
+    dim = points.shape[1]
+    for c in range(dim):
+        residual[c] = points[j, c] - points[first, c]
+    for b in range(rows):
+        dot = 0.0
+        for c in range(dim):
+            dot += residual[c] * basis[b, c]
+        for c in range(dim):
+            residual[c] -= dot * basis[b, c]
+    value = 0.0
+    for c in range(dim):
+        value += residual[c] * residual[c]
+    return value
+
+
+@numba.njit(**_JIT)
 def _initial_simplex(points: np.ndarray, chosen: np.ndarray) -> bool:
     """Pick d + 1 points spanning a large simplex (greedy Gram-Schmidt); False if flat."""
     count, dim = points.shape
@@ -61,31 +80,14 @@ def _initial_simplex(points: np.ndarray, chosen: np.ndarray) -> bool:
         best = -1.0
         pick = -1
         for j in range(count):
-            for c in range(dim):
-                residual[c] = points[j, c] - points[first, c]
-            for b in range(k - 1):
-                dot = 0.0
-                for c in range(dim):
-                    dot += residual[c] * basis[b, c]
-                for c in range(dim):
-                    residual[c] -= dot * basis[b, c]
-            value = 0.0
-            for c in range(dim):
-                value += residual[c] * residual[c]
+            value = _residual(points, j, first, basis, k - 1, residual)
             if value > best:
                 best = value
                 pick = j
         if best <= 1e-18:
             return False
         chosen[k] = pick
-        for c in range(dim):
-            residual[c] = points[pick, c] - points[first, c]
-        for b in range(k - 1):
-            dot = 0.0
-            for c in range(dim):
-                dot += residual[c] * basis[b, c]
-            for c in range(dim):
-                residual[c] -= dot * basis[b, c]
+        _residual(points, pick, first, basis, k - 1, residual)
         length = np.sqrt(best)
         if k - 1 < dim:
             for c in range(dim):

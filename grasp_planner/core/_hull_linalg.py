@@ -18,6 +18,18 @@ _JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 
 @numba.njit(**_JIT)
+def _pivot_row(matrix: np.ndarray, k: int, rows: int) -> int:
+    """Return the row in k..rows-1 of the largest |matrix[., k]| (partial pivoting)."""
+    pick = k
+    best = abs(matrix[k, k])
+    for r in range(k + 1, rows):
+        if abs(matrix[r, k]) > best:
+            best = abs(matrix[r, k])
+            pick = r
+    return pick
+
+
+@numba.njit(**_JIT)
 def plane(points: np.ndarray, verts: np.ndarray, normal: np.ndarray,
           matrix: np.ndarray, order: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     """
@@ -97,12 +109,8 @@ def cone_determinant(points: np.ndarray, verts: np.ndarray, center: np.ndarray,
             matrix[r, c] = points[verts[r], c] - center[c]
     det = 1.0
     for k in range(dim):
-        pr = k
-        best = abs(matrix[k, k])
-        for r in range(k + 1, dim):
-            if abs(matrix[r, k]) > best:
-                best = abs(matrix[r, k])
-                pr = r
+        pr = _pivot_row(matrix, k, dim)
+        best = abs(matrix[pr, k])
         if best == 0.0:
             return 0.0
         if pr != k:
@@ -147,12 +155,8 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.
     largest = 0.0
     smallest = np.inf
     for k in range(rows):
-        pivot_row = k
-        best = abs(block[k, k])
-        for r in range(k + 1, rows):
-            if abs(block[r, k]) > best:
-                best = abs(block[r, k])
-                pivot_row = r
+        pivot_row = _pivot_row(block, k, rows)
+        best = abs(block[pivot_row, k])
         largest = max(largest, best)
         smallest = min(smallest, best)
         if best == 0.0:

@@ -34,7 +34,7 @@ import math
 import time
 from typing import Optional, Union
 
-from grasp_planner.core import _interior_point
+from grasp_planner.core import _fast_hull, _interior_point
 from grasp_planner.core._clarabel_backend import (  # noqa: F401 - re-exported
     _clarabel_settings,
     _clarabel_solution,
@@ -99,7 +99,9 @@ def load_force_kernel(timeout: Optional[float] = None) -> float:
     this at start-up (the node does) so that the first plan does not pay it. Later calls, and
     the optimizers built after it, return at once. Importing :mod:`grasp_planner.core` does
     not import numba: only this function, an optimizer with ``solver='interior_point'`` or
-    ``'auto'`` starts loading it (on a background thread, once per process).
+    ``'auto'`` starts loading it (on a background thread, once per process). This function
+    also starts loading the compiled wrench hull of :func:`evaluate_grasp` on a thread of its
+    own, without waiting for it (until it is loaded, evaluate_grasp uses qhull).
 
     Parameters
     ----------
@@ -128,6 +130,8 @@ def load_force_kernel(timeout: Optional[float] = None) -> float:
                 f'timeout must be None or a finite number >= 0 [s], got {timeout!r}')
         timeout = float(timeout)
     start = time.perf_counter()
+    # The compiled wrench hull of evaluate_grasp loads on a thread of its own (not waited for).
+    _fast_hull.KERNELS.start()
     _interior_point._KERNEL.wait(timeout)
     return time.perf_counter() - start
 
