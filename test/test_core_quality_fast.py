@@ -222,3 +222,17 @@ def test_compiled_closure_margin_is_the_lp_optimum():
         if margin is not None:
             assert margin == pytest.approx(oracle, abs=1e-7)
             assert (margin > DEFAULT_TOLERANCES.closure) == (oracle > DEFAULT_TOLERANCES.closure)
+
+
+def test_the_hull_kernels_are_cached_only_while_their_callees_are_the_recorded_files():
+    # numba checks a cached function against its own file only: a kernel that compiles in the
+    # jitted functions of other files is cached only while those match its record, so an edit
+    # of a callee makes this fail until the caller's DEPENDENCY_SHA256 is updated (which edits
+    # the caller and so invalidates its cache).
+    from grasp_planner.core import _hull_build, _hull_kernel, _jit_cache
+    for module in (_hull_build, _hull_kernel):
+        for name, digest in module.DEPENDENCY_SHA256.items():
+            assert _jit_cache.file_sha256(module.__file__, name) == digest, (module, name)
+        assert module._JIT['cache'] is True
+    assert not _jit_cache.recorded(_hull_kernel.__file__, {'_hull_build.py': '0' * 64})
+    assert not _jit_cache.recorded(_hull_kernel.__file__, {'no_such_file.py': '0' * 64})

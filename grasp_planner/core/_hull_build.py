@@ -18,10 +18,16 @@ numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`
 from __future__ import annotations
 
 from grasp_planner.core._hull_linalg import cone_determinant, plane
+from grasp_planner.core._jit_cache import recorded
 import numba
 import numpy as np
 
-_JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+#: SHA-256 of the files whose jitted functions these compile in (grasp_planner.core._jit_cache:
+#: cached on disk only while they match; update with every edit of those files).
+DEPENDENCY_SHA256 = {
+    '_hull_linalg.py': '2567af956795b193d0ca178a717521724c6010dac39fb425de03ec0d0dd186bb'}
+_JIT = {'cache': recorded(__file__, DEPENDENCY_SHA256), 'nogil': True,
+        'error_model': 'numpy'}
 
 #: Status codes of :func:`hull_metrics`.
 OK = 0

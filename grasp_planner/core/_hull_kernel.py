@@ -26,12 +26,19 @@ from __future__ import annotations
 
 from grasp_planner.core._hull_build import BROKEN_ADJACENCY, build, NO_FACET, OK
 from grasp_planner.core._hull_linalg import cofactor_normal
+from grasp_planner.core._jit_cache import recorded
 import numba
 import numpy as np
 
 __all__ = ['hull_metrics', 'OK']
 
-_JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+#: SHA-256 of the files whose jitted functions these compile in (grasp_planner.core._jit_cache:
+#: cached on disk only while they match; update with every edit of those files).
+DEPENDENCY_SHA256 = {
+    '_hull_build.py': 'edd10510171d552f609c8ec534b117a49789761a9380389b767927f0e637c8ad',
+    '_hull_linalg.py': '2567af956795b193d0ca178a717521724c6010dac39fb425de03ec0d0dd186bb'}
+_JIT = {'cache': recorded(__file__, DEPENDENCY_SHA256), 'nogil': True,
+        'error_model': 'numpy'}
 
 
 @numba.njit(**_JIT)
