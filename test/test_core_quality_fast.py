@@ -21,6 +21,7 @@ from grasp_factories import (
     tripod,
 )
 from grasp_planner.core import _fast_hull, Contact, evaluate_wrenches, Grasp, primitive_wrenches
+from grasp_planner.core import InvalidInputError, load_quality_kernels
 from grasp_planner.core import quality as quality_module
 from grasp_planner.core.quality import DEFAULT_TOLERANCES
 import numpy as np
@@ -236,3 +237,11 @@ def test_the_hull_kernels_are_cached_only_while_their_callees_are_the_recorded_f
         assert module._JIT['cache'] is True
     assert not _jit_cache.recorded(_hull_kernel.__file__, {'_hull_build.py': '0' * 64})
     assert not _jit_cache.recorded(_hull_kernel.__file__, {'no_such_file.py': '0' * 64})
+
+
+def test_load_quality_kernels_waits_for_the_compiled_path():
+    assert load_quality_kernels() is True
+    assert load_quality_kernels(timeout=0.0) is True
+    for bad in (-1.0, float('nan'), True, 'soon'):
+        with pytest.raises(InvalidInputError, match='timeout'):
+            load_quality_kernels(bad)

@@ -60,6 +60,7 @@ from grasp_planner.core.quality import (
     evaluate_wrenches,
     GraspQuality,
     gws_epsilon,
+    load_quality_kernels,
     QualityTolerances,
 )
 from grasp_planner.core.robust import (
@@ -116,6 +117,7 @@ __all__ = [
     'load_demo_object',
     'load_force_kernel',
     'load_object_model',
+    'load_quality_kernels',
     'MeshTolerances',
     'MeshWarning',
     'ModelRobustQuality',

@@ -148,6 +148,37 @@ class GraspQuality:
         return int(self.weakest_direction.shape[0])
 
 
+def load_quality_kernels(timeout: Optional[float] = None) -> bool:
+    """
+    Load the compiled hull and closure LP of :func:`evaluate_grasp` now, and wait for them.
+
+    Until they are loaded (a background thread, about 1 s from numba's cache, about 20 s when
+    it compiles them) evaluate_grasp answers on the qhull path: the same answers to roundoff,
+    but another ``num_facets`` and, among tied facets, possibly another weakest direction. A
+    tool whose outputs must be the same in every process of a run (the dataset's workers, the
+    demo) calls this first, so that every evaluation takes the same path.
+
+    Parameters
+    ----------
+    timeout : float or None [s]
+        The longest wait, >= 0; None waits until they are loaded.
+
+    Returns
+    -------
+    bool
+        True when the compiled path serves evaluate_grasp, False when it cannot be loaded
+        (numba missing or its compiler failed: the qhull path serves, in every process alike)
+        or the timeout ran out.
+
+    """
+    if timeout is not None and (isinstance(timeout, bool)
+                                or not isinstance(timeout, (int, float))
+                                or not math.isfinite(timeout) or timeout < 0.0):
+        raise InvalidInputError(f'timeout must be None or a finite number >= 0 [s], got '
+                                f'{timeout!r}')
+    return _fast_hull.KERNELS.wait(timeout)
+
+
 def evaluate_grasp(grasp: Grasp, cone_edges: int = 8, *,
                    tolerances: QualityTolerances = DEFAULT_TOLERANCES) -> GraspQuality:
     """

@@ -27,6 +27,7 @@ from grasp_planner.core import (
     GraspPlannerError,
     InvalidInputError,
     load_object_model,
+    load_quality_kernels,
 )
 from grasp_planner.core.frames import grasp_frame
 from grasp_planner.core.robust import ROBUST_METRICS, Uncertainty
@@ -448,6 +449,9 @@ def label_object(path: str, data: bytes, params: LabelParameters) -> ObjectResul
         The object's table (with its Parquet metadata) or its error.
 
     """
+    # Every process of a run (this one, each Ray worker) evaluates on the same path: the
+    # compiled hull, or qhull in all of them where numba cannot load it.
+    load_quality_kernels()
     start, cpu_start = time.perf_counter(), time.process_time()
     name = Path(path).name
     object_id = Path(name).stem
