@@ -20,6 +20,7 @@ from grasp_factories import (
 )
 from grasp_planner.core import (
     Contact,
+    contact_primitive_wrenches,
     ContactModel,
     evaluate_grasp,
     Grasp,
@@ -30,7 +31,7 @@ from grasp_planner.core import (
 )
 from grasp_planner.core import quality as quality_module
 from grasp_planner.core import rank_grasps, rank_grasps_exhaustive, RankedGrasp, SolverError
-from grasp_planner.core.quality import evaluate_wrenches, QualityTolerances
+from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_wrenches, QualityTolerances
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -494,6 +495,34 @@ def test_invalid_arguments_name_the_field():
     with pytest.raises(InvalidInputError, match='max_points'):
         gws_epsilon(tripod(), cone_edges=8, max_points=100)
     assert issubclass(InvalidInputError, ValueError)
+
+
+@pytest.mark.parametrize('max_points', [0, -3, 2.5, True])
+def test_gws_max_points_is_checked_before_anything_is_summed(max_points):
+    # Even for a grasp that is not in closure (nothing would be summed), the argument itself
+    # is refused; the smallest valid value, 1, is accepted there.
+    pair = antipodal_pair(friction=0.5)
+    with pytest.raises(InvalidInputError, match='max_points must be an integer >= 1'):
+        gws_epsilon(pair, max_points=max_points)
+    assert gws_epsilon(pair, max_points=1) == 0.0
+
+
+def test_gws_max_points_is_the_largest_partial_sum_allowed():
+    # Two soft fingers: the first partial sum has the V vertices of conv({0} u W_1), the second
+    # V (P + 1) points (P primitive wrenches of the second contact plus the origin), the
+    # largest partial sum. max_points = V (P + 1) is enough; one fewer is refused.
+    grasp = antipodal_pair(model='soft_finger', torsional_friction=0.01)
+    scale = evaluate_grasp(grasp, 4).wrench_scale
+    first, second = (contact_primitive_wrenches(c, grasp.center_of_mass, 4, grasp.torque_scale)
+                     / scale for c in grasp.contacts)
+    vertices = quality_module._hull_vertices(np.vstack([np.zeros(6), first]),
+                                             DEFAULT_TOLERANCES.rank).shape[0]
+    largest = vertices * (second.shape[0] + 1)
+    exact = gws_epsilon(grasp, cone_edges=4, max_points=largest)
+    assert exact > 0.0
+    assert exact == gws_epsilon(grasp, cone_edges=4)
+    with pytest.raises(InvalidInputError, match=f'{largest} points'):
+        gws_epsilon(grasp, cone_edges=4, max_points=largest - 1)
 
 
 def oracle_path(monkeypatch):
