@@ -118,6 +118,14 @@ MODULE_GROUPS = {
 }
 #: Tests of the issue's planted bugs stand for several modules; they join each module's files.
 EXTRA_TESTS = ('test/test_planted_bugs.py',)
+#: Tests that compare a source file with its recorded SHA-256 (the numba cache guards): any
+#: mutant of those files fails them by construction, which says nothing about behaviour, so
+#: mutants never run them.
+RECORD_TESTS = (
+    'test/test_core_forces.py::'
+    'test_the_kernel_is_cached_only_while_its_cone_operations_are_the_recorded_file',
+    'test/test_core_quality_fast.py::'
+    'test_the_hull_kernels_are_cached_only_while_their_callees_are_the_recorded_files')
 #: Modules whose tests start ROS nodes (the slowest tests).
 ROS_MODULES = ('grasp_planner/planning/planner.py', 'grasp_planner/ros/node.py',
                'grasp_planner/planning/bandit.py')
@@ -552,7 +560,7 @@ def selected_tests(site: Site, test_files: tuple[str, ...], base: dict,
         chosen = [t for tests in lines.values() for t in tests]
     else:
         chosen = lines.get(str(site.statement), []) + lines.get(str(site.line), [])
-    chosen = [t for t in chosen if t.split('::')[0] in files]
+    chosen = [t for t in chosen if t.split('::')[0] in files and t not in RECORD_TESTS]
     failed = set(base['failed'])
     # The tests written for planted bugs first: with -x a recheck stops at them soonest.
     return sorted({t for t in chosen if t not in failed},
