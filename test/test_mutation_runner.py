@@ -5,6 +5,7 @@ import importlib.util
 import pathlib
 import random
 import textwrap
+import tomllib
 
 import pytest
 
@@ -111,3 +112,18 @@ def test_an_obvious_mutant_is_killed_an_equivalent_one_survives(mutate, tmp_path
     assert outcome((23, 'not ', '')).status == 'not covered'
     # The snapshot's module is restored after each mutant.
     assert (snapshot / 'tiny' / 'calc.py').read_text() == CALC
+
+
+def test_the_survivor_verdicts_parse_and_each_says_why():
+    # make mutate refuses to report while tools/mutation_survivors.toml does not parse; every
+    # entry is keyed as the report keys a survivor and carries a verdict and a reason.
+    entries = tomllib.loads((RUNNER.parent / 'mutation_survivors.toml').read_text())['survivor']
+    assert entries
+    keys = [entry['key'] for entry in entries]
+    assert len(keys) == len(set(keys))
+    for entry in entries:
+        path, code, change = entry['key'].split('|')
+        assert (RUNNER.parents[1] / path).exists(), path
+        assert code and ' -> ' in change
+        assert entry['verdict'] in ('equivalent', 'tracked')
+        assert len(entry['why']) > 20
