@@ -493,6 +493,11 @@ def refresh_tests(snapshot: pathlib.Path, files: list[str]) -> list[str]:
                or (snapshot / f).read_bytes() != (REPO / f).read_bytes()]
     for path in (REPO / 'test').rglob('*'):
         if path.is_file() and '__pycache__' not in path.parts and path.suffix != '.pyc':
+            relative = str(path.relative_to(REPO))
+            if path.name.startswith('test_') and path.suffix == '.py' and relative not in files:
+                # Left as it was: a later run that maps it sees it changed and runs it under
+                # coverage again (copied now, its baseline would silently be the old file's).
+                continue
             target = snapshot / path.relative_to(REPO)
             target.parent.mkdir(parents=True, exist_ok=True)
             if not target.exists() or target.read_bytes() != path.read_bytes():
