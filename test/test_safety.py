@@ -232,6 +232,15 @@ class SimClock:
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
+    def stamp(self):
+        """Return the node's sim time as a stamp: never ahead of its clock.
+
+        The node follows /clock a DDS hop (and, in a busy process, a thread switch) behind
+        ``now_ns``; an input stamped from ``now_ns`` can then be ahead of the node's clock by
+        more than max_clock_skew and be refused as a future stamp.
+        """
+        return sim_time(self.h.node.get_clock().now().nanoseconds * 1e-9)
+
     def now_ns(self):
         with self.lock:
             if self.base_ns is None:
@@ -320,7 +329,7 @@ def plan_then_move_clock(h, clock, stamp, seconds):
 def plan_with_a_new_wrench(h, clock):
     """Publish a wrench stamped by /clock, call ~/plan; return the count before and the reply."""
     seen = h.count('contact_wrenches')
-    msg = WrenchStamped(header=Header(frame_id='world', stamp=sim_time(clock.now_ns() * 1e-9)))
+    msg = WrenchStamped(header=Header(frame_id='world', stamp=clock.stamp()))
     msg.wrench.force.z = -3.0
     h.wrench_pub.publish(msg)
     return seen, h.call_plan()
@@ -330,7 +339,7 @@ def test_a_backward_clock_jump_drops_the_inputs_and_withdraws_the_target(harness
     h = harness({'use_sim_time': True, 'max_input_age': 1.0})
     clock, logs = SimClock(h), Logs(h)
     clock.move_to(1000.0)
-    withdrawn, took = plan_then_move_clock(h, clock, sim_time(clock.now_ns() * 1e-9), 10.0)
+    withdrawn, took = plan_then_move_clock(h, clock, clock.stamp(), 10.0)
     assert rows(withdrawn) == 0
     values = diagnostics_values(h, lambda v: v.get('contact_wrenches') ==
                                 'withdrawn (clock_jump)')
