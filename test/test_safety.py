@@ -233,7 +233,8 @@ class SimClock:
         self.thread.start()
 
     def stamp(self):
-        """Return the node's sim time as a stamp: never ahead of its clock.
+        """
+        Return the node's sim time as a stamp: never ahead of its clock.
 
         The node follows /clock a DDS hop (and, in a busy process, a thread switch) behind
         ``now_ns``; an input stamped from ``now_ns`` can then be ahead of the node's clock by
