@@ -118,10 +118,11 @@ class LifecycleHarness:
 
     def close(self):
         self.executor.shutdown(timeout_sec=WAIT)
+        # The spin thread leaves its wait set first (test_node.Harness.close says why).
+        self.thread.join(WAIT)
         self.node.destroy_node()
         self.peer.destroy_node()
         rclpy.shutdown(context=self.context)
-        self.thread.join(WAIT)
 
 
 @pytest.fixture

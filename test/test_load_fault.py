@@ -168,9 +168,10 @@ class Peer:
 
     def close(self):
         self.executor.shutdown(timeout_sec=5.0)
+        # The spin thread leaves its wait set first (test_node.Harness.close says why).
+        self.thread.join(5.0)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
-        self.thread.join(5.0)
 
 
 def _time(stamp_ns):

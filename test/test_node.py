@@ -67,6 +67,32 @@ def wait_until(condition, timeout=WAIT):
     return condition()
 
 
+class NodeLog:
+    """
+    The node's warnings as its console shows them (stderr, captured by pytest).
+
+    The console handler writes each line as it is logged. /rosout (test_first_day.py reads it
+    as a user would) goes through rcl's registry of one publisher per node name, which is
+    process-wide: finalizing any node named grasp_planner unregisters the name for all of
+    them. A fresh-clone CI run once received none of test_reliability's bad-input warnings on
+    /rosout after its third case while the console printed every one.
+    """
+
+    def __init__(self, capfd):
+        capfd.readouterr()  # only what is printed from now on counts
+        self.capfd, self.text = capfd, ''
+
+    def count(self, text):
+        """Return how many WARN lines of the node containing text were printed so far."""
+        self.text += self.capfd.readouterr().err
+        return sum('[WARN]' in line and '[grasp_planner]' in line and text in line
+                   for line in self.text.splitlines())
+
+    def warned(self, text, timeout):
+        """Return True once a WARN line of the node containing text was printed."""
+        return wait_until(lambda: self.count(text) > 0, timeout=timeout)
+
+
 class Harness:
     """
     A grasp_planner node and a peer node on one executor, in a Context of their own.
@@ -176,10 +202,13 @@ class Harness:
 
     def close(self):
         self.executor.shutdown(timeout_sec=WAIT)
+        # The spin thread leaves its wait set first: a node destroyed while a wait set holds
+        # it is finalized later, and rcl's /rosout publisher of a node name is dropped when
+        # any node of that name is finalized, so a late one would silence the next test's node.
+        self.thread.join(WAIT)
         self.node.destroy_node()
         self.peer.destroy_node()
         rclpy.shutdown(context=self.context)
-        self.thread.join(WAIT)
 
 
 def wrenches_of(msg):

@@ -26,13 +26,12 @@ from mesh_fixtures import box_arrays
 import msg_adapters
 import numpy as np
 import pytest
-from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from reliability_record import record
 from sensor_msgs.msg import PointCloud2, PointField
 from shape_msgs.msg import Mesh
 from std_msgs.msg import Float64MultiArray, Header
-from test_node import Harness, tripod_contacts, WAIT, wait_until
+from test_node import Harness, NodeLog, tripod_contacts, WAIT, wait_until
 
 DOC = pathlib.Path(__file__).resolve().parents[1] / 'docs' / 'reliability.md'
 #: Far beyond any test's duration, so the shared node never withdraws its target by age.
@@ -265,21 +264,7 @@ class Shared:
                                                  LATCHED_QOS)}
         for publisher in self.publishers.values():
             assert wait_until(lambda p=publisher: p.get_subscription_count() > 0)
-        self.warnings = []
-        peer.create_subscription(Log, '/rosout', self._on_log, 1000)
         self.restore()
-
-    def _on_log(self, msg):
-        if msg.name == 'grasp_planner' and msg.level == Log.WARN:
-            with self.h.lock:
-                self.warnings.append(msg.msg)
-
-    def warned(self, reason, after, timeout):
-        """Return True once a warning naming the reason was logged on /rosout."""
-        def found():
-            with self.h.lock:
-                return any(reason in text for text in self.warnings[after:])
-        return wait_until(found, timeout=timeout)
 
     def restore(self):
         """Publish a good pose and tripod; wait until both are in and their target is out."""
@@ -342,10 +327,10 @@ class TestBadInputs:
 
     @pytest.mark.parametrize('case', CASES, ids=[c.name for c in CASES])
     def test_bad_input_is_rejected_counted_and_changes_nothing(self, shared, case,
-                                                               monkeypatch):
+                                                               monkeypatch, capfd):
         """Publish one bad input; check it is counted, warned of and changes nothing."""
         h = shared.h
-        logged = len(shared.warnings)
+        log = NodeLog(capfd)
         if case.name == 'mesh_more_than_max_faces':
             monkeypatch.setattr(inputs_module, 'MAX_MESH_FACES', 4)
         before = h.node.rejections.snapshot()
@@ -391,8 +376,7 @@ class TestBadInputs:
             did = 'rejected, counted; no new output, the last target kept'
         # The first of each reason is always logged; later ones at most every 5 s.
         first = case.reason is not None and after.get(case.reason, 0) == 1
-        warned = case.reason is not None and shared.warned(case.reason, logged,
-                                                           WAIT if first else 0.2)
+        warned = case.reason is not None and log.warned(case.reason, WAIT if first else 0.2)
         assert warned or not first, f'no warning for the first {case.reason}'
         record('bad_inputs', case=case.name, topic=f'~/{case.topic}', input=case.what,
                reason=case.reason or '-', result=did, warned=warned)

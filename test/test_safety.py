@@ -28,7 +28,6 @@ from mesh_fixtures import write_box_stl
 import msg_adapters
 import numpy as np
 import pytest
-from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -39,7 +38,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 from test_load_fault import NodeProcess, Peer
-from test_node import tripod_contacts, WAIT, wait_until
+from test_node import NodeLog, tripod_contacts, WAIT, wait_until
 from test_planner import NOW, planner_with, ring
 
 NOISE = Uncertainty(position_std=0.003, normal_std=0.2, friction_std=0.1)
@@ -148,9 +147,10 @@ class Client:
 
     def close(self):
         self.executor.shutdown(timeout_sec=WAIT)
+        # The spin thread leaves its wait set first (test_node.Harness.close says why).
+        self.thread.join(WAIT)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
-        self.thread.join(WAIT)
 
 
 @pytest.fixture
@@ -269,23 +269,6 @@ class SimClock:
         self.thread.join(WAIT)
 
 
-class Logs:
-    """The node's warnings on /rosout."""
-
-    def __init__(self, h):
-        self.h, self.messages = h, []
-        h.peer.create_subscription(Log, '/rosout', self._on_log, 1000)
-
-    def _on_log(self, msg):
-        if msg.name == 'grasp_planner' and msg.level == Log.WARN:
-            with self.h.lock:
-                self.messages.append(msg.msg)
-
-    def count(self, text):
-        with self.h.lock:
-            return sum(text in m for m in self.messages)
-
-
 def rows(msg):
     return msg_adapters.multiarray_to_contact_wrenches(msg).shape[0]
 
@@ -336,9 +319,9 @@ def plan_with_a_new_wrench(h, clock):
     return seen, h.call_plan()
 
 
-def test_a_backward_clock_jump_drops_the_inputs_and_withdraws_the_target(harness):
+def test_a_backward_clock_jump_drops_the_inputs_and_withdraws_the_target(harness, capfd):
     h = harness({'use_sim_time': True, 'max_input_age': 1.0})
-    clock, logs = SimClock(h), Logs(h)
+    clock, logs = SimClock(h), NodeLog(capfd)
     clock.move_to(1000.0)
     withdrawn, took = plan_then_move_clock(h, clock, clock.stamp(), 10.0)
     assert rows(withdrawn) == 0
