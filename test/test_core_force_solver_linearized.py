@@ -1,7 +1,12 @@
 """ForceOptimizer(solver='linearized'): the linearized QP behind the optimizer's interface."""
 
 from grasp_factories import tripod
-from grasp_planner.core import ForceOptimizer, InvalidInputError, optimize_forces_linearized
+from grasp_planner.core import (
+    ForceOptimizer,
+    InvalidInputError,
+    optimize_forces_linearized,
+    SolveStatus,
+)
 from grasp_planner.core.forces import ForceSolver
 import numpy as np
 import pytest
@@ -28,3 +33,38 @@ def test_refuses_another_objective(objective):
 def test_refuses_bad_cone_edges():
     with pytest.raises(InvalidInputError, match='cone_edges'):
         ForceOptimizer(tripod(0.5), 'min_sum_squares', solver='linearized', cone_edges=2)
+
+
+def test_an_inaccurate_answer_under_a_lowered_bound_is_solved_again_with_the_full_bound(
+        monkeypatch):
+    # A 1 mN wrench against a 20 N bound: the first solve runs under the bound lowered to
+    # BOUND_SCALE_LIMIT times the wrench's scale. OSQP is made to fail, and Clarabel, its
+    # fallback, to end 'almost solved' there with forces far from the lowered bound: that answer
+    # is not kept, the problem is solved again with the full bound.
+    import clarabel
+    from grasp_planner.core import _linearized
+    from types import SimpleNamespace
+
+    optimizer = ForceOptimizer(tripod(0.5), 'min_sum_squares', 20.0, solver='linearized')
+    wrench = np.array([0.0, 0.0, 1e-3, 0.0, 0.0, 0.0])
+    expected = optimizer.solve(wrench)
+    assert expected.status is SolveStatus.OPTIMAL
+    real_clarabel, bounds = _linearized._clarabel, []
+
+    def osqp_stops(*args):
+        info = SimpleNamespace(status='maximum iterations reached', iter=4000)
+        return SimpleNamespace(x=None, extras={'info': info})
+
+    def clarabel_first_almost(qp, equality_rhs, inequality_rhs):
+        answer = real_clarabel(qp, equality_rhs, inequality_rhs)
+        bounds.append(float(np.max(inequality_rhs[qp.bound_rows])))
+        if len(bounds) == 1:
+            return SimpleNamespace(status=clarabel.SolverStatus.AlmostSolved, x=answer.x,
+                                   iterations=answer.iterations)
+        return answer
+    monkeypatch.setattr(_linearized, '_osqp', osqp_stops)
+    monkeypatch.setattr(_linearized, '_clarabel', clarabel_first_almost)
+    answer = optimizer.solve(wrench)
+    assert len(bounds) == 2 and bounds[0] < bounds[1], bounds
+    assert answer.status is SolveStatus.OPTIMAL and answer.solver == 'clarabel'
+    np.testing.assert_allclose(answer.forces, expected.forces, rtol=1e-4, atol=1e-9)
