@@ -261,8 +261,10 @@ def test_load_newest_inputs_are_planned_with_flat_memory(tmp_path, processes):
     print(f'load: sent {sent} candidate sets at {RATE:g} Hz for {LOAD_SECONDS:g} s, node '
           f'received {received}, planned {planned}; newest input -> output '
           f'{newest_latency * 1000:.0f} ms; RSS {rss_start:.1f} -> {rss_end:.1f} MB')
-    # Loose bounds: behaviour, not speed.
-    assert sent >= 0.5 * RATE * LOAD_SECONDS
+    # Loose bounds: behaviour, not speed. The peer's own send rate depends on the machine's
+    # load (374 of 800 sets on a loaded 2-core run); the test needs inputs that outpace
+    # planning, which the next two lines check.
+    assert sent >= 100, f'the peer sent only {sent} candidate sets: no load was applied'
     assert 0 < planned < received, 'planning was not slower than the inputs, or nothing ran'
     assert worker['superseded'] > 0 and worker['jobs'] < worker['requests']
     assert growth < 40.0, f'RSS grew by {growth:.1f} MB'
