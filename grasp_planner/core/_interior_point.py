@@ -38,8 +38,10 @@ INTERIOR_POINT_TOLERANCE = CLARABEL_TOLERANCE
 #: When the method cannot go on (a singular Newton system, the iteration limit), its last
 #: iterate still counts as optimal at this tolerance.
 INTERIOR_POINT_REDUCED_TOLERANCE = CLARABEL_TOLERANCE
-#: A dual iterate z with ||G'z|| at most this times -h'z certifies infeasibility.
-INFEASIBILITY_CERTIFICATE_TOLERANCE = 1e-10
+#: A dual iterate z with ||G'z|| at most this times -h'z certifies infeasibility: every
+#: feasible point has forces of more than 1e9 times max_i |w_i| (the kernel solves every wrench
+#: at max_i |w_i| = 1; this is the 1e-10 it had with wrenches of 10 N solved unscaled).
+INFEASIBILITY_CERTIFICATE_TOLERANCE = 1e-9
 #: A wrench whose part outside the range of the wrench equation exceeds this fraction of
 #: max(1, ||w||) is infeasible without a solve.
 CONSISTENCY_TOLERANCE = 1e-9

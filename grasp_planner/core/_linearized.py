@@ -47,13 +47,15 @@ from grasp_planner.core._force_problem import (
     ForceSolution,
     SolveStatus,
 )
-from grasp_planner.core._interior_point import INFEASIBILITY_CERTIFICATE_TOLERANCE
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.errors import InvalidInputError, SolverError
 import numpy as np
 import scipy.sparse as sparse
 
+#: An OSQP certificate proves infeasibility when every feasible point would need forces of
+#: more than 1 / this times the (scaled) wrench, or more than the bound allows.
+CERTIFICATE_TOLERANCE = 1e-10
 #: OSQP tolerances (absolute, relative and primal infeasibility, on the QP scaled as every
 #: force problem is: see grasp_planner.core._answer_check) and iteration limit of the
 #: linearized QP, whose polished answers are taken (a polished answer is exact on its active
@@ -136,7 +138,7 @@ def certifies_infeasibility(qp: LinearizedQp, certificate: Optional[FloatArray],
     ``certificate`` y (inequality rows first, as qpsolvers stacks them) is made valid (y >= 0
     on the inequality rows); then every feasible x satisfies ``-||A'y|| ||x|| <= a'y + e'y``,
     so ``a'y + e'y < 0`` proves that feasible points have ``||x|| >= -(a'y + e'y) / ||A'y||``.
-    That must exceed 1 / INFEASIBILITY_CERTIFICATE_TOLERANCE (relative to the wrench), or the
+    That must exceed 1 / :data:`CERTIFICATE_TOLERANCE` (relative to the wrench), or the
     largest norm the normal bound allows, whichever is smaller.
     """
     if certificate is None:
@@ -151,7 +153,7 @@ def certifies_infeasibility(qp: LinearizedQp, certificate: Optional[FloatArray],
     if not support < 0.0:
         return False
     slope = float(np.linalg.norm(qp.inequality.T @ y_in + qp.equality.T @ y_eq))
-    radius = 1.0 / INFEASIBILITY_CERTIFICATE_TOLERANCE
+    radius = 1.0 / CERTIFICATE_TOLERANCE
     if bound is not None:
         radius = min(radius, qp.radius * bound)
     return slope * radius < -support

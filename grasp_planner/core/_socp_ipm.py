@@ -21,11 +21,15 @@ reduced to the normal equations ``(P + (W^-1 G)'(W^-1 G)) dy = r`` with a dense 
 factorization and (for the combined step) one step of iterative refinement, step lengths in
 the scaled space.
 
-The method runs on the problem for ``w / s``, ``s = min(1, max_i |w_i|)`` (the bound rows of h
-scaled alike, but lowered to a limit when the bound is far above the wrench), and the forces
-are scaled back: the tolerances below have a floor of 1, so they are relative for wrenches of
-1 N and more and would be absolute below, where the scaling makes them relative too; the
-answer for ``a w`` is ``a`` times that for ``w``. On the scaled problem it returns
+The method runs on the problem for ``w / s``, ``s = max_i |w_i|`` (the bound rows of h scaled
+alike, but lowered to a limit when the bound is far above the wrench), and the forces are
+scaled back. So every wrench is solved at the same size, ``max_i |w_i / s| = 1``: the
+tolerances below (which have a floor of 1) are relative to the wrench at every scale, the
+answer for ``a w`` is ``a`` times that for ``w``, and CVXOPT's starting point, whose shift
+into the cone is of unit size, is equally good for every wrench (a wrench of a few newtons
+solved as it is took about one iteration more). Only a wrench near the float range (``max_i
+|w_i| > 1e150``, where squares overflow) is solved as it is, ``s = 1``, as the other solver
+paths solve it. On the scaled problem it returns
 
 - ``OPTIMAL`` when the primal and dual residuals are at most the tolerance (relative to their
   largest term, max(1, ||h||, ||G y||, ||s||) and max(1, ||c||, ||P y||, ||G'z||), as
@@ -90,6 +94,9 @@ FEASIBILITY = 2
 _M, _N, _VARS, _NW, _K, _NE, _NL, _NSOC, _OBJ, _ITER, _NULL = range(11)
 _HEADER = 11
 _TOLERANCES = 6
+# Wrenches up to this max_i |w_i| are solved at size 1 (module docstring); larger ones, whose
+# squares come near overflow, as they are.
+_LARGEST_SCALE = 1e150
 
 #: SHA-256 of _socp_cones.py, whose functions numba compiles into the kernel. numba checks a
 #: cached kernel against this file only (not against the files of the functions it calls), so
@@ -300,8 +307,8 @@ def solve(floats, ints, wrench, out):
     (k, 3), torsions (k,), J and ``||G f - w||`` (the three (k, 3) blocks first: one reshape
     gives all of them). Returns (status, iterations).
 
-    The problem is solved for ``w / s``, ``s = min(1, max_i |w_i|)``, with the bound rows of h
-    scaled alike (but lowered to the bound limit, floats[5]), and the forces scaled back: the
+    The problem is solved for ``w / s``, ``s = max_i |w_i|``, with the bound rows of h scaled
+    alike (but lowered to the bound limit, floats[5]), and the forces scaled back: the
     tolerances act relative to the wrench. An answer is OPTIMAL only if it passes the check
     of the forces against the problem (floats[4], as forces._answer_check); a solve with a
     lowered bound that is infeasible or whose forces come near that bound is UNDECIDED.
@@ -357,7 +364,8 @@ def solve(floats, ints, wrench, out):
     at += count
     bound = floats[at]
 
-    # The wrench scale: a zero wrench is answered by zero forces, the optimum of every J.
+    # The wrench scale, s = max_i |w_i| (every wrench is solved at size 1): a zero wrench is
+    # answered by zero forces, the optimum of every J.
     scale = 0.0
     for i in range(nw):
         scale = max(scale, abs(wrench[i]))
@@ -365,8 +373,10 @@ def solve(floats, ints, wrench, out):
         for r in range(10 * count + 2):
             out[r] = 0.0
         return OPTIMAL, 0
-    # From 1 on the tolerances are relative already: solved as it is (s = 1).
-    scale = min(scale, 1.0)
+    if scale > _LARGEST_SCALE:
+        # Near the float range (s^2, J of 'min_sum_squares', overflows): solved as it is, as
+        # the other solver paths solve it (none of them answers it).
+        scale = 1.0
     # One allocation for the work vectors: the scaled wrench, the padded contact variables,
     # h, c, the starting point and the mapped outputs.
     rows = 6 * count + nw
