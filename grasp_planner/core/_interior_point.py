@@ -33,8 +33,13 @@ from grasp_planner.core.errors import SolverError
 import numpy as np
 
 #: Stopping tolerance of ForceOptimizer's interior point method: primal and dual residuals
-#: (relative to their largest term) and duality gap (absolute or relative), as Clarabel's.
+#: (relative to their largest term), as Clarabel's.
 INTERIOR_POINT_TOLERANCE = CLARABEL_TOLERANCE
+#: Its duality gap s'z at the optimum: at most this (absolute, on the problem scaled to
+#: max_i |w_i| = 1) or this times the cost (relative). J of the returned forces is then within
+#: about this of the optimum, relative: ten times inside the 1e-6 that ANSWER_TOLERANCE and the
+#: agreement with Clarabel ask for, and one iteration fewer than Clarabel's 1e-8 (docs/core.md).
+INTERIOR_POINT_GAP_TOLERANCE = 1e-7
 #: When the method cannot go on (a singular Newton system, the iteration limit), its last
 #: iterate still counts as optimal at this tolerance.
 INTERIOR_POINT_REDUCED_TOLERANCE = CLARABEL_TOLERANCE
@@ -124,7 +129,7 @@ def _pack(cone_matrix: Any, cone_offset: Any, wrench_map: Any, hessian: Any, cos
     dims = np.asarray(soc_dims, dtype=np.int64)
     tolerances = [INTERIOR_POINT_TOLERANCE, INTERIOR_POINT_REDUCED_TOLERANCE,
                   INFEASIBILITY_CERTIFICATE_TOLERANCE, CONSISTENCY_TOLERANCE, ANSWER_TOLERANCE,
-                  BOUND_SCALE_LIMIT]
+                  BOUND_SCALE_LIMIT, INTERIOR_POINT_GAP_TOLERANCE]
     count = np.asarray(force_index).shape[0]
     mu = np.zeros(count) + np.asarray(friction, dtype=np.float64)
     gamma = np.zeros(count) + np.asarray(torsional_friction, dtype=np.float64)

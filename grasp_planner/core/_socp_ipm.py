@@ -33,11 +33,12 @@ paths solve it. On the scaled problem it returns
 
 - ``OPTIMAL`` when the primal and dual residuals are at most the tolerance (relative to their
   largest term, max(1, ||h||, ||G y||, ||s||) and max(1, ||c||, ||P y||, ||G'z||), as
-  Clarabel's are) and the duality gap s'z is at most the tolerance in absolute or relative
-  terms; or, when the method cannot go on, all of them at most the reduced tolerance; and in
-  both cases only if the forces pass the check of the answer (``G f = w``, cones, torsion and
-  bound to the answer tolerance relative to ``||w||`` and ``max_i ||f_i||``, as
-  :mod:`grasp_planner.core._answer_check` does), and are not near a lowered bound;
+  Clarabel's are) and the duality gap s'z is at most the gap tolerance in absolute or
+  relative terms; or, when the method cannot go on, the residuals at most the reduced
+  tolerance and the gap at most the gap tolerance; and in both cases only if the forces pass
+  the check of the answer (``G f = w``, cones, torsion and bound to the answer tolerance
+  relative to ``||w||`` and ``max_i ||f_i||``, as :mod:`grasp_planner.core._answer_check`
+  does), and are not near a lowered bound;
 - ``INFEASIBLE`` on a Farkas certificate: z in the interior of K (every iterate is), h'z < 0
   and ``||G'z|| <= certificate tolerance * (-h'z)``, which proves that every feasible point
   has a norm of at least 1 / that tolerance (times s); or when ``[w; 0]`` is not in the range
@@ -47,10 +48,10 @@ paths solve it. On the scaled problem it returns
   asks Clarabel.
 
 A zero wrench is answered at once by zero forces (the optimum of every objective).
-The tolerances come with the packed problem (floats[0:6]: tolerance, reduced tolerance,
-certificate, consistency, answer tolerance, bound limit), so that this file and the cone
-operations it calls (:mod:`grasp_planner.core._socp_cones`, whose hash it records) alone
-determine numba's cached machine code.
+The tolerances come with the packed problem (floats[0:7]: tolerance, reduced tolerance,
+certificate, consistency, answer tolerance, bound limit, gap tolerance), so that this file
+and the cone operations it calls (:mod:`grasp_planner.core._socp_cones`, whose hash it
+records) alone determine numba's cached machine code.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ FEASIBILITY = 2
 # normal bound (0 when unbounded).
 _M, _N, _VARS, _NW, _K, _NE, _NL, _NSOC, _OBJ, _ITER, _NULL = range(11)
 _HEADER = 11
-_TOLERANCES = 6
+_TOLERANCES = 7
 # Wrenches up to this max_i |w_i| are solved at size 1 (module docstring); larger ones, whose
 # squares come near overflow, as they are.
 _LARGEST_SCALE = 1e150
@@ -124,7 +125,7 @@ _JIT = dict(_CONES_JIT, cache=_cones_recorded())
 
 @numba.njit(**_JIT)
 def _interior_point(g, h, c, p, quadratic, constant, nl, off, max_iterations, tolerance,
-                    reduced, certificate, x, s, z):
+                    reduced, certificate, gap_tolerance, x, s, z):
     r"""
     Solve the reduced cone program from the starting point (x, s, z), in place.
 
@@ -206,12 +207,11 @@ def _interior_point(g, h, c, p, quadratic, constant, nl, off, max_iterations, to
         if not (np.isfinite(primal) and np.isfinite(dual) and np.isfinite(gap)):
             return UNDECIDED, iteration
         cost = max(abs(0.5 * px + cx + constant), abs(-0.5 * px - hz + constant))
-        if primal <= tolerance and dual <= tolerance and (
-                gap <= tolerance or gap <= tolerance * cost):
+        small_gap = gap <= gap_tolerance or gap <= gap_tolerance * cost
+        if primal <= tolerance and dual <= tolerance and small_gap:
             return OPTIMAL, iteration
         fallback = UNDECIDED
-        if primal <= reduced and dual <= reduced and (
-                gap <= reduced or gap <= reduced * cost):
+        if primal <= reduced and dual <= reduced and small_gap:
             fallback = OPTIMAL
         if hz < 0.0:
             # z is inside K: a small G'z relative to -h'z certifies infeasibility.
@@ -459,7 +459,7 @@ def solve(floats, ints, wrench, out):
                 constant += scaled[i] * constant_map[i, j] * scaled[j]
         status, iterations = _interior_point(g, h, c, p, ints[_OBJ] == MIN_SUM_SQUARES,
                                              constant, nl, off, ints[_ITER], floats[0], floats[1],
-                                             floats[2], x, s, z)
+                                             floats[2], floats[6], x, s, z)
         for v in range(nvars):
             t = 0.0
             for i in range(nnull):

@@ -74,6 +74,7 @@ from grasp_planner.core._interior_point import (  # noqa: F401 - re-exported
     _reduced_problem,
     CONSISTENCY_TOLERANCE,
     INFEASIBILITY_CERTIFICATE_TOLERANCE,
+    INTERIOR_POINT_GAP_TOLERANCE,
     INTERIOR_POINT_MAX_ITERATIONS,
     INTERIOR_POINT_REDUCED_TOLERANCE,
     INTERIOR_POINT_TOLERANCE,
@@ -166,8 +167,9 @@ class ForceOptimizer:
     row f_z >= 0 that a friction cone with mu >= :data:`IMPLIED_NORMAL_FRICTION` implies is
     left out). :meth:`solve` runs a compiled primal-dual interior point method on it
     (:mod:`grasp_planner.core._socp_ipm`, the algorithm of CVXOPT's ``coneqp``) to
-    :data:`INTERIOR_POINT_TOLERANCE`, Clarabel's tolerance, so its optimum equals that of
-    :func:`optimize_forces` to Clarabel's accuracy, and ``G f = w`` holds to rounding. It
+    :data:`INTERIOR_POINT_TOLERANCE`, Clarabel's tolerance, on the residuals and to
+    :data:`INTERIOR_POINT_GAP_TOLERANCE` (1e-7) on the duality gap, so its optimum J equals that
+    of :func:`optimize_forces` to about 1e-7 relative, and ``G f = w`` holds to rounding. It
     answers 'optimal', or 'infeasible' on a Farkas certificate (or for a wrench outside the
     range of the grasp map). When it cannot decide (iteration limit, a singular Newton system),
     the same problem goes to Clarabel: :attr:`fallback_count` counts those solves. Each solve
@@ -183,7 +185,7 @@ class ForceOptimizer:
     on every solve, bit for bit the answer of :func:`optimize_forces`, the reference. The
     interior point method's optimum equals Clarabel's to 1e-6 and better, but where the
     optimal forces are not unique (the contacts other than the most loaded one for
-    'min_max_force', and to about sqrt(1e-8 J) for 'min_sum_squares') the two solvers return
+    'min_max_force', and to about sqrt(1e-7 J) for 'min_sum_squares') the two solvers return
     different optimal points: forces that are both optimal, not bit for bit those of
     :func:`optimize_forces`.
 
