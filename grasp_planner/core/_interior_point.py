@@ -33,13 +33,20 @@ from grasp_planner.core.errors import SolverError
 import numpy as np
 
 #: Stopping tolerance of ForceOptimizer's interior point method: primal and dual residuals
-#: (relative to their largest term) and duality gap (absolute or relative), as Clarabel's.
+#: (relative to their largest term), as Clarabel's.
 INTERIOR_POINT_TOLERANCE = CLARABEL_TOLERANCE
+#: Its duality gap s'z at the optimum: at most this (absolute, on the problem scaled to
+#: max_i |w_i| = 1) or this times the cost (relative). J of the returned forces is then within
+#: about this of the optimum, relative: ten times inside the 1e-6 that ANSWER_TOLERANCE and the
+#: agreement with Clarabel ask for, and one iteration fewer than Clarabel's 1e-8 (docs/core.md).
+INTERIOR_POINT_GAP_TOLERANCE = 1e-7
 #: When the method cannot go on (a singular Newton system, the iteration limit), its last
 #: iterate still counts as optimal at this tolerance.
 INTERIOR_POINT_REDUCED_TOLERANCE = CLARABEL_TOLERANCE
-#: A dual iterate z with ||G'z|| at most this times -h'z certifies infeasibility.
-INFEASIBILITY_CERTIFICATE_TOLERANCE = 1e-10
+#: A dual iterate z with ||G'z|| at most this times -h'z certifies infeasibility: every
+#: feasible point has forces of more than 1e9 times max_i |w_i| (the kernel solves every wrench
+#: at max_i |w_i| = 1; this is the 1e-10 it had with wrenches of 10 N solved unscaled).
+INFEASIBILITY_CERTIFICATE_TOLERANCE = 1e-9
 #: A wrench whose part outside the range of the wrench equation exceeds this fraction of
 #: max(1, ||w||) is infeasible without a solve.
 CONSISTENCY_TOLERANCE = 1e-9
@@ -122,7 +129,7 @@ def _pack(cone_matrix: Any, cone_offset: Any, wrench_map: Any, hessian: Any, cos
     dims = np.asarray(soc_dims, dtype=np.int64)
     tolerances = [INTERIOR_POINT_TOLERANCE, INTERIOR_POINT_REDUCED_TOLERANCE,
                   INFEASIBILITY_CERTIFICATE_TOLERANCE, CONSISTENCY_TOLERANCE, ANSWER_TOLERANCE,
-                  BOUND_SCALE_LIMIT]
+                  BOUND_SCALE_LIMIT, INTERIOR_POINT_GAP_TOLERANCE]
     count = np.asarray(force_index).shape[0]
     mu = np.zeros(count) + np.asarray(friction, dtype=np.float64)
     gamma = np.zeros(count) + np.asarray(torsional_friction, dtype=np.float64)

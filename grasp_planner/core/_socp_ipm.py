@@ -21,19 +21,24 @@ reduced to the normal equations ``(P + (W^-1 G)'(W^-1 G)) dy = r`` with a dense 
 factorization and (for the combined step) one step of iterative refinement, step lengths in
 the scaled space.
 
-The method runs on the problem for ``w / s``, ``s = min(1, max_i |w_i|)`` (the bound rows of h
-scaled alike, but lowered to a limit when the bound is far above the wrench), and the forces
-are scaled back: the tolerances below have a floor of 1, so they are relative for wrenches of
-1 N and more and would be absolute below, where the scaling makes them relative too; the
-answer for ``a w`` is ``a`` times that for ``w``. On the scaled problem it returns
+The method runs on the problem for ``w / s``, ``s = max_i |w_i|`` (the bound rows of h scaled
+alike, but lowered to a limit when the bound is far above the wrench), and the forces are
+scaled back. So every wrench is solved at the same size, ``max_i |w_i / s| = 1``: the
+tolerances below (which have a floor of 1) are relative to the wrench at every scale, the
+answer for ``a w`` is ``a`` times that for ``w``, and CVXOPT's starting point, whose shift
+into the cone is of unit size, is equally good for every wrench (a wrench of a few newtons
+solved as it is took about one iteration more). Only a wrench near the float range (``max_i
+|w_i| > 1e150``, where squares overflow) is solved as it is, ``s = 1``, as the other solver
+paths solve it. On the scaled problem it returns
 
 - ``OPTIMAL`` when the primal and dual residuals are at most the tolerance (relative to their
   largest term, max(1, ||h||, ||G y||, ||s||) and max(1, ||c||, ||P y||, ||G'z||), as
-  Clarabel's are) and the duality gap s'z is at most the tolerance in absolute or relative
-  terms; or, when the method cannot go on, all of them at most the reduced tolerance; and in
-  both cases only if the forces pass the check of the answer (``G f = w``, cones, torsion and
-  bound to the answer tolerance relative to ``||w||`` and ``max_i ||f_i||``, as
-  :mod:`grasp_planner.core._answer_check` does), and are not near a lowered bound;
+  Clarabel's are) and the duality gap s'z is at most the gap tolerance in absolute or
+  relative terms; or, when the method cannot go on, the residuals at most the reduced
+  tolerance and the gap at most the gap tolerance; and in both cases only if the forces pass
+  the check of the answer (``G f = w``, cones, torsion and bound to the answer tolerance
+  relative to ``||w||`` and ``max_i ||f_i||``, as :mod:`grasp_planner.core._answer_check`
+  does), and are not near a lowered bound;
 - ``INFEASIBLE`` on a Farkas certificate: z in the interior of K (every iterate is), h'z < 0
   and ``||G'z|| <= certificate tolerance * (-h'z)``, which proves that every feasible point
   has a norm of at least 1 / that tolerance (times s); or when ``[w; 0]`` is not in the range
@@ -43,10 +48,10 @@ answer for ``a w`` is ``a`` times that for ``w``. On the scaled problem it retur
   asks Clarabel.
 
 A zero wrench is answered at once by zero forces (the optimum of every objective).
-The tolerances come with the packed problem (floats[0:6]: tolerance, reduced tolerance,
-certificate, consistency, answer tolerance, bound limit), so that this file and the cone
-operations it calls (:mod:`grasp_planner.core._socp_cones`, whose hash it records) alone
-determine numba's cached machine code.
+The tolerances come with the packed problem (floats[0:7]: tolerance, reduced tolerance,
+certificate, consistency, answer tolerance, bound limit, gap tolerance), so that this file
+and the cone operations it calls (:mod:`grasp_planner.core._socp_cones`, whose hash it
+records) alone determine numba's cached machine code.
 """
 
 from __future__ import annotations
@@ -89,7 +94,10 @@ FEASIBILITY = 2
 # normal bound (0 when unbounded).
 _M, _N, _VARS, _NW, _K, _NE, _NL, _NSOC, _OBJ, _ITER, _NULL = range(11)
 _HEADER = 11
-_TOLERANCES = 6
+_TOLERANCES = 7
+# Wrenches up to this max_i |w_i| are solved at size 1 (module docstring); larger ones, whose
+# squares come near overflow, as they are.
+_LARGEST_SCALE = 1e150
 
 #: SHA-256 of _socp_cones.py, whose functions numba compiles into the kernel. numba checks a
 #: cached kernel against this file only (not against the files of the functions it calls), so
@@ -117,7 +125,7 @@ _JIT = dict(_CONES_JIT, cache=_cones_recorded())
 
 @numba.njit(**_JIT)
 def _interior_point(g, h, c, p, quadratic, constant, nl, off, max_iterations, tolerance,
-                    reduced, certificate, x, s, z):
+                    reduced, certificate, gap_tolerance, x, s, z):
     r"""
     Solve the reduced cone program from the starting point (x, s, z), in place.
 
@@ -199,12 +207,11 @@ def _interior_point(g, h, c, p, quadratic, constant, nl, off, max_iterations, to
         if not (np.isfinite(primal) and np.isfinite(dual) and np.isfinite(gap)):
             return UNDECIDED, iteration
         cost = max(abs(0.5 * px + cx + constant), abs(-0.5 * px - hz + constant))
-        if primal <= tolerance and dual <= tolerance and (
-                gap <= tolerance or gap <= tolerance * cost):
+        small_gap = gap <= gap_tolerance or gap <= gap_tolerance * cost
+        if primal <= tolerance and dual <= tolerance and small_gap:
             return OPTIMAL, iteration
         fallback = UNDECIDED
-        if primal <= reduced and dual <= reduced and (
-                gap <= reduced or gap <= reduced * cost):
+        if primal <= reduced and dual <= reduced and small_gap:
             fallback = OPTIMAL
         if hz < 0.0:
             # z is inside K: a small G'z relative to -h'z certifies infeasibility.
@@ -300,8 +307,8 @@ def solve(floats, ints, wrench, out):
     (k, 3), torsions (k,), J and ``||G f - w||`` (the three (k, 3) blocks first: one reshape
     gives all of them). Returns (status, iterations).
 
-    The problem is solved for ``w / s``, ``s = min(1, max_i |w_i|)``, with the bound rows of h
-    scaled alike (but lowered to the bound limit, floats[5]), and the forces scaled back: the
+    The problem is solved for ``w / s``, ``s = max_i |w_i|``, with the bound rows of h scaled
+    alike (but lowered to the bound limit, floats[5]), and the forces scaled back: the
     tolerances act relative to the wrench. An answer is OPTIMAL only if it passes the check
     of the forces against the problem (floats[4], as forces._answer_check); a solve with a
     lowered bound that is infeasible or whose forces come near that bound is UNDECIDED.
@@ -357,7 +364,8 @@ def solve(floats, ints, wrench, out):
     at += count
     bound = floats[at]
 
-    # The wrench scale: a zero wrench is answered by zero forces, the optimum of every J.
+    # The wrench scale, s = max_i |w_i| (every wrench is solved at size 1): a zero wrench is
+    # answered by zero forces, the optimum of every J.
     scale = 0.0
     for i in range(nw):
         scale = max(scale, abs(wrench[i]))
@@ -365,8 +373,10 @@ def solve(floats, ints, wrench, out):
         for r in range(10 * count + 2):
             out[r] = 0.0
         return OPTIMAL, 0
-    # From 1 on the tolerances are relative already: solved as it is (s = 1).
-    scale = min(scale, 1.0)
+    if scale > _LARGEST_SCALE:
+        # Near the float range (s^2, J of 'min_sum_squares', overflows): solved as it is, as
+        # the other solver paths solve it (none of them answers it).
+        scale = 1.0
     # One allocation for the work vectors: the scaled wrench, the padded contact variables,
     # h, c, the starting point and the mapped outputs.
     rows = 6 * count + nw
@@ -449,7 +459,7 @@ def solve(floats, ints, wrench, out):
                 constant += scaled[i] * constant_map[i, j] * scaled[j]
         status, iterations = _interior_point(g, h, c, p, ints[_OBJ] == MIN_SUM_SQUARES,
                                              constant, nl, off, ints[_ITER], floats[0], floats[1],
-                                             floats[2], x, s, z)
+                                             floats[2], floats[6], x, s, z)
         for v in range(nvars):
             t = 0.0
             for i in range(nnull):
