@@ -213,6 +213,36 @@ def test_the_answer_depends_on_the_input_only():
     np.testing.assert_array_equal(jog, _fast_hull.joggle(24, 6))
 
 
+def test_the_answer_does_not_depend_on_the_work_arrays_left_by_earlier_hulls(monkeypatch):
+    # Each thread reuses its work arrays: a tiny start grows them step by step (the horizon
+    # is copied on the way), a large hull leaves them oversized, another dimension replaces
+    # them; the answers must be bit for bit those of fresh arrays, and the facet limit too.
+    from grasp_planner.core import _hull_kernel
+    sets = [primitive_wrenches(random_grasp(np.random.default_rng(seed), contacts), edges)[0]
+            for seed, contacts, edges in ((11, 3, 8), (12, 4, 16), (13, 3, 6))]
+    sets.append(primitive_wrenches(planar_triangle(), 8)[0])
+
+    def answer(points, start):
+        _fast_hull._WORK.arrays = start
+        unit = points / np.max(np.linalg.norm(points, axis=1))
+        fast = _fast_hull.nearest_facet(unit)
+        assert fast is not None
+        return fast.epsilon, fast.volume, fast.facets, tuple(fast.normal)
+
+    fresh = [answer(points, None) for points in sets]
+    tiny = [answer(points, _hull_kernel.workspace(8, points.shape[1])) for points in sets]
+    assert tiny == fresh
+    _fast_hull._WORK.arrays = None
+    assert [answer(points, _fast_hull._WORK.arrays) for points in sets * 2] == fresh * 2
+    unit = sets[0] / np.max(np.linalg.norm(sets[0], axis=1))
+    answer(sets[1], None)
+    assert _fast_hull._WORK.arrays[0].shape[0] > 4 * 7 + 16 * 24
+    assert _fast_hull.nearest_facet(unit, max_facets=10) is None
+    monkeypatch.setattr(_fast_hull, 'KEPT_FACETS', 10)
+    answer(sets[0], None)
+    assert _fast_hull._WORK.arrays is None
+
+
 def test_compiled_closure_margin_is_the_lp_optimum():
     rng = np.random.default_rng(5)
     for _ in range(10):

@@ -117,7 +117,8 @@ class _Kernels:
 
             # One call each compiles (or loads) every function they reach.
             unit = np.vstack([np.eye(6), -np.eye(6)])
-            _hull_kernel.hull_metrics(unit + joggle(12, 6), unit, WELL_CONDITIONED, MAX_FACETS)
+            _hull_kernel.hull_metrics(unit + joggle(12, 6), unit, WELL_CONDITIONED, MAX_FACETS,
+                                      _hull_kernel.workspace(64, 6))
             _closure_lp.decide_batch(unit[np.newaxis], np.array([12.0]), np.ones(1),
                                      _DECISIVE_MARGIN, _MAX_ZERO_MARGIN, _MAX_RESIDUAL,
                                      _MIN_CERTIFIED_RADIUS)
@@ -206,8 +207,10 @@ def nearest_facet(unit: FloatArray, supported: bool = True,
     points = np.ascontiguousarray(unit, dtype=np.float64)
     count, dim = points.shape
     jogged = points + joggle(count, dim)
-    status, epsilon, normal, volume, facets, excess, _ = kernel.hull_metrics(
-        jogged, points, WELL_CONDITIONED, MAX_FACETS if max_facets is None else max_facets)
+    status, epsilon, normal, volume, facets, excess, _, work = kernel.hull_metrics(
+        jogged, points, WELL_CONDITIONED, MAX_FACETS if max_facets is None else max_facets,
+        _workspace(kernel, count, dim))
+    _keep_workspace(work)
     if status != kernel.OK:
         KERNELS.count(f'status {int(status)}')
         return None
@@ -240,3 +243,23 @@ def closure_margin(unit: FloatArray) -> Optional[float]:
     if codes[0] == lp.NOT_IN_CLOSURE and bounds[0] < 0.0:
         return 0.0
     return None
+
+
+#: The hull's work arrays of each thread, reused from call to call (fresh arrays of a few
+#: hundred kB cost more in page faults than the build itself at 50 wrenches).
+_WORK = threading.local()
+#: Largest work arrays (in facets) a thread keeps between calls: about 20 MB in 6D.
+KEPT_FACETS = 1 << 16
+
+
+def _workspace(kernel: Any, count: int, dim: int) -> Any:
+    """Return this thread's work arrays for a hull of ``count`` points in ``dim`` dimensions."""
+    work = getattr(_WORK, 'arrays', None)
+    if work is None or work[0].shape[1] != dim:
+        work = kernel.workspace(4 * (dim + 1) + 16 * count, dim)
+    return work
+
+
+def _keep_workspace(work: Any) -> None:
+    """Keep the work arrays a build returned for this thread's next one, unless too large."""
+    _WORK.arrays = work if work[0].shape[0] <= KEPT_FACETS else None

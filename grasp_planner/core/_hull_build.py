@@ -25,7 +25,7 @@ import numpy as np
 #: SHA-256 of the files whose jitted functions these compile in (grasp_planner.core._jit_cache:
 #: cached on disk only while they match; update with every edit of those files).
 DEPENDENCY_SHA256 = {
-    '_hull_linalg.py': '2567af956795b193d0ca178a717521724c6010dac39fb425de03ec0d0dd186bb'}
+    '_hull_linalg.py': 'fe2996d1bfdf8b7707a66620d8a7f3dc1b58915e495d2ed955adca533782d5cd'}
 _JIT = {'cache': recorded(__file__, DEPENDENCY_SHA256), 'nogil': True,
         'error_model': 'numpy'}
 
@@ -116,28 +116,58 @@ def _oriented(points: np.ndarray, verts: np.ndarray, normal: np.ndarray, center:
     return offset, ratio >= _FLAT
 
 
+#: The work arrays of :func:`build`, as :func:`workspace` makes them.
+Workspace = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                  np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                  np.ndarray, np.ndarray, np.ndarray]
+
+
 @numba.njit(**_JIT)
-def build(points: np.ndarray, max_facets: int) -> tuple[
+def workspace(facets: int, dim: int) -> Workspace:
+    """
+    Return work arrays of :func:`build` for ``facets`` facets of a ``dim``-dimensional hull.
+
+    A caller that builds many hulls passes the arrays returned by the last call to the next:
+    fresh arrays of a few hundred kB cost more in page faults than the build itself.
+    """
+    ints = np.empty((facets, dim), dtype=np.int64)
+    return (ints, np.empty((facets, dim), dtype=np.int64), np.empty((facets, dim)),
+            np.empty(facets), np.empty(facets), np.zeros(facets, dtype=np.bool_),
+            np.zeros(facets), np.full(facets, -1, dtype=np.int64),
+            np.empty(facets, dtype=np.int64), np.empty(facets, dtype=np.int64),
+            np.empty(facets, dtype=np.int64), np.empty(facets, dtype=np.int64),
+            np.empty(dim * facets, dtype=np.int64), np.empty(dim * facets, dtype=np.int64),
+            np.empty(dim * facets))
+
+
+@numba.njit(**_JIT)
+def build(points: np.ndarray, max_facets: int, work: Workspace) -> tuple[
         int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-        np.ndarray, int]:
+        np.ndarray, int, Workspace]:
     """
     Beneath-beyond hull of points in general position.
 
-    Returns (status, vertices (F, d), neighbours (F, d), normals (F, d), offsets (F,), alive
-    (F,), interior point (d,), orientation signs (F,), facets created); neighbour i of a facet
-    is the one across the ridge that omits its vertex i; the sign is that of det[vertices -
-    interior point].
+    ``work`` holds the work arrays (:func:`workspace`; any size, grown as needed); the hull
+    may use ``max(max_facets, 4 (d + 1) + 16 N)`` rows, beyond that the status is
+    TOO_MANY_FACETS. Returns
+    (status, vertices (F, d), neighbours (F, d), normals (F, d), offsets (F,), alive (F,),
+    interior point (d,), orientation signs (F,), facets created, work arrays for the next
+    call); neighbour i of a facet is the one across the ridge that omits its vertex i; the sign
+    is that of det[vertices - interior point]. The first five arrays are views of the work
+    arrays.
     """
     count, dim = points.shape
-    cap = 4 * (dim + 1) + 16 * count
-    verts = np.empty((cap, dim), dtype=np.int64)
-    nbrs = np.empty((cap, dim), dtype=np.int64)
-    normals = np.empty((cap, dim))
-    offsets = np.empty(cap)
-    signs = np.empty(cap)
-    alive = np.zeros(cap, dtype=np.bool_)
-    heights = np.zeros(cap)
-    seen = np.full(cap, -1, dtype=np.int64)
+    (verts, nbrs, normals, offsets, signs, alive, heights, seen, first_new, stack,
+     visible_list, free, horizon_facet, horizon_slot, horizon_below) = work
+    cap = verts.shape[0]
+    if cap < dim + 1 or verts.shape[1] != dim or horizon_facet.shape[0] < dim * cap:
+        (verts, nbrs, normals, offsets, signs, alive, heights, seen, first_new, stack,
+         visible_list, free, horizon_facet, horizon_slot, horizon_below) = workspace(
+            4 * (dim + 1) + 16 * count, dim)
+        cap = verts.shape[0]
+    alive[:] = False
+    seen[:] = -1
+    limit = max(max_facets, 4 * (dim + 1) + 16 * count)
     center = np.zeros(dim)
     chosen = np.empty(dim + 1, dtype=np.int64)
     scratch = np.empty((dim - 1, dim))
@@ -147,7 +177,8 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
     created = dim + 1
     used = dim + 1
     if not _initial_simplex(points, chosen):
-        return RANK_DEFICIENT, verts, nbrs, normals, offsets, alive, center, signs, created
+        return (RANK_DEFICIENT, verts, nbrs, normals, offsets, alive, center, signs,
+                created, work)
     for k in range(dim + 1):
         for c in range(dim):
             center[c] += points[chosen[k], c] / (dim + 1)
@@ -174,7 +205,8 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
         offsets[i], flat_free = _oriented(points, verts[i], normals[i], center, scratch,
                                           order, x)
         if not flat_free:
-            return FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs, created
+            return (FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs,
+                    created, work)
         alive[i] = True
         signs[i] = 1.0 if cone_determinant(points, verts[i], center, square) > 0.0 else -1.0
     conflict = np.full(count, -1, dtype=np.int64)
@@ -191,13 +223,6 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
             if value > _VISIBLE and value > height[j]:
                 height[j] = value
                 conflict[j] = f
-    stack = np.empty(cap, dtype=np.int64)
-    visible_list = np.empty(cap, dtype=np.int64)
-    horizon_facet = np.empty(cap, dtype=np.int64)
-    horizon_slot = np.empty(cap, dtype=np.int64)
-    horizon_below = np.empty(cap)
-    first_new = np.empty(cap, dtype=np.int64)
-    free = np.empty(cap, dtype=np.int64)
     free_count = 0
     # The ridge table, reused from step to step: a slot is taken when its stamp is the step.
     table_stamp = np.full(64, -1, dtype=np.int64)
@@ -244,10 +269,6 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
                         stack[depth] = g
                         depth += 1
                 if not heights[g] > _VISIBLE:
-                    if horizon == horizon_facet.shape[0]:
-                        horizon_facet = np.concatenate((horizon_facet, horizon_facet))
-                        horizon_slot = np.concatenate((horizon_slot, horizon_slot))
-                        horizon_below = np.concatenate((horizon_below, horizon_below))
                     horizon_facet[horizon] = f
                     horizon_slot[horizon] = s
                     horizon_below[horizon] = heights[g]
@@ -255,10 +276,11 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
         for i in range(visible_count):
             alive[visible_list[i]] = False
         needed = horizon - min(horizon, free_count + visible_count)
+        # The facet limit counts the rows in use, whatever the size of the work arrays.
+        if used + needed > limit:
+            return (TOO_MANY_FACETS, verts, nbrs, normals, offsets, alive, center, signs,
+                    created, work)
         if used + needed > cap:
-            if cap >= max_facets:
-                return (TOO_MANY_FACETS, verts, nbrs, normals, offsets, alive, center, signs,
-                        created)
             grow = max(2 * cap, used + needed + 16)
             more = grow - cap
             verts = np.concatenate((verts, np.empty((more, dim), dtype=np.int64)))
@@ -273,6 +295,14 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
             stack = np.empty(grow, dtype=np.int64)
             visible_list = np.concatenate((visible_list, np.empty(more, dtype=np.int64)))
             free = np.concatenate((free, np.empty(more, dtype=np.int64)))
+            # A horizon has at most d ridges per visible facet (checked here, not in the walk:
+            # growing an array inside the walk costs reference counting at every iteration).
+            horizon_facet = np.concatenate(
+                (horizon_facet[:horizon], np.empty(dim * grow - horizon, dtype=np.int64)))
+            horizon_slot = np.concatenate(
+                (horizon_slot[:horizon], np.empty(dim * grow - horizon, dtype=np.int64)))
+            horizon_below = np.concatenate(
+                (horizon_below[:horizon], np.empty(dim * grow - horizon)))
             cap = grow
         # Slots of the new facets: the visible facets' first, then freed ones, then new rows.
         new = np.empty(horizon, dtype=np.int64)
@@ -309,7 +339,7 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
             outside[h] = g
             if back[h] < 0:
                 return (BROKEN_ADJACENCY, verts, nbrs, normals, offsets, alive, center, signs,
-                        created)
+                        created, work)
             # The cone from the interior point over the new facet lies on f's side of the
             # wall through the ridge: replacing f's vertex s by the apex keeps the sign.
             sign[h] = signs[f]
@@ -346,7 +376,8 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
                 offsets[nf], flat_free = _oriented(points, verts[nf], normals[nf], center,
                                                    scratch, order, x)
                 if not flat_free:
-                    return FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs, created
+                    return (FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs,
+                            created, work)
         # The ridges through the apex, matched in pairs by a hash of their other vertices
         # (open addressing).
         records = horizon * (dim - 1)
@@ -386,15 +417,16 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
                     other = table_owner[i]
                     if table_key[i] == key and nbrs[other, table_slot[i]] < 0:
                         if table_check[i] != check:
-                            return (OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center,
-                                    signs, created)
+                            return (OPEN_HORIZON, verts, nbrs, normals, offsets, alive,
+                                    center, signs, created, work)
                         nbrs[nf, c] = other
                         nbrs[other, table_slot[i]] = nf
                         pairs += 1
                         break
                     at = (at + np.uint64(1)) & mask
         if 2 * pairs != records:
-            return OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center, signs, created
+            return (OPEN_HORIZON, verts, nbrs, normals, offsets, alive, center, signs,
+                    created, work)
         # The points whose conflict facet is gone: onto a new facet they see (the ones built
         # on that facet's ridges tried first), or inside.
         conflict[apex] = -2
@@ -419,4 +451,6 @@ def build(points: np.ndarray, max_facets: int) -> tuple[
             height[j] = best
         for h in range(horizon):
             seen[new[h]] = -1
-    return OK, verts, nbrs, normals, offsets, alive[:used], center, signs, created
+    return (OK, verts, nbrs, normals, offsets, alive[:used], center, signs, created,
+            (verts, nbrs, normals, offsets, signs, alive, heights, seen, first_new, stack,
+             visible_list, free, horizon_facet, horizon_slot, horizon_below))

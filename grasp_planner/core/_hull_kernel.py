@@ -24,28 +24,38 @@ numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`
 
 from __future__ import annotations
 
-from grasp_planner.core._hull_build import BROKEN_ADJACENCY, build, NO_FACET, OK
+from grasp_planner.core._hull_build import (
+    BROKEN_ADJACENCY,
+    build,
+    NO_FACET,
+    OK,
+    Workspace,
+    workspace,
+)
 from grasp_planner.core._hull_linalg import cofactor_normal
 from grasp_planner.core._jit_cache import recorded
 import numba
 import numpy as np
 
-__all__ = ['hull_metrics', 'OK']
+__all__ = ['hull_metrics', 'OK', 'workspace']
 
 #: SHA-256 of the files whose jitted functions these compile in (grasp_planner.core._jit_cache:
 #: cached on disk only while they match; update with every edit of those files).
 DEPENDENCY_SHA256 = {
-    '_hull_build.py': 'edd10510171d552f609c8ec534b117a49789761a9380389b767927f0e637c8ad',
-    '_hull_linalg.py': '2567af956795b193d0ca178a717521724c6010dac39fb425de03ec0d0dd186bb'}
+    '_hull_build.py': '0dc8845b7eb8c9a18e089560b047ab5c97c0df3f9489b1995ad5760996bd4ffa',
+    '_hull_linalg.py': 'fe2996d1bfdf8b7707a66620d8a7f3dc1b58915e495d2ed955adca533782d5cd'}
 _JIT = {'cache': recorded(__file__, DEPENDENCY_SHA256), 'nogil': True,
         'error_model': 'numpy'}
 
 
 @numba.njit(**_JIT)
 def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float,
-                 max_facets: int) -> tuple[int, float, np.ndarray, float, int, float, int]:
+                 max_facets: int, work: Workspace) -> tuple[
+                     int, float, np.ndarray, float, int, float, int, Workspace]:
     """
     Hull metrics of ``points`` through the hull of their joggled copy ``jogged``.
+
+    ``work`` are the work arrays of the build (:func:`workspace`), returned for the next call.
 
     A facet counts for epsilon when the pivot ratio of its original vertices' differences is
     at least ``well_conditioned`` (a flat facet spans no hyperplane).
@@ -62,13 +72,15 @@ def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float
     excess : largest distance of an original point above that hyperplane (<= 0 when it
         supports the set, as the true nearest facet's does)
     created : number of facets built on the way (a measure of the work)
+    work : the work arrays, grown if the build needed more
 
     """
     count, dim = points.shape
-    status, verts, nbrs, normals, _, alive, center, signs, created = build(jogged, max_facets)
+    status, verts, nbrs, normals, _, alive, center, signs, created, work = build(
+        jogged, max_facets, work)
     normal = np.zeros(dim)
     if status != OK:
-        return status, 0.0, normal, 0.0, 0, 0.0, created
+        return status, 0.0, normal, 0.0, 0, 0.0, created, work
     block = np.empty((dim - 1, dim - 1))
     rhs = np.empty(dim - 1)
     cofactors = np.empty(dim)
@@ -83,12 +95,12 @@ def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float
         for s in range(dim):
             g = nbrs[f, s]
             if g < 0 or not alive[g]:
-                return BROKEN_ADJACENCY, 0.0, normal, 0.0, 0, 0.0, created
+                return BROKEN_ADJACENCY, 0.0, normal, 0.0, 0, 0.0, created, work
         free = 0
         for c in range(1, dim):
             if abs(normals[f, c]) > abs(normals[f, free]):
                 free = c
-        ratio = cofactor_normal(points, verts[f], free, block, rhs, cofactors)
+        ratio = cofactor_normal(points, verts, f, free, block, rhs, cofactors)
         cone = 0.0
         agree = 0.0
         length = 0.0
@@ -110,7 +122,7 @@ def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float
             for c in range(dim):
                 normal[c] = cofactors[c] / length
     if facets == 0 or not epsilon < np.inf:
-        return NO_FACET, 0.0, normal, 0.0, facets, 0.0, created
+        return NO_FACET, 0.0, normal, 0.0, facets, 0.0, created, work
     excess = -np.inf
     for j in range(count):
         value = -epsilon
@@ -120,4 +132,4 @@ def hull_metrics(jogged: np.ndarray, points: np.ndarray, well_conditioned: float
     factorial = 1.0
     for k in range(2, dim + 1):
         factorial *= k
-    return OK, epsilon, normal, volume / factorial, facets, excess, created
+    return OK, epsilon, normal, volume / factorial, facets, excess, created, work

@@ -127,10 +127,10 @@ def cone_determinant(points: np.ndarray, verts: np.ndarray, center: np.ndarray,
 
 
 @numba.njit(**_JIT)
-def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.ndarray,
-                    rhs: np.ndarray, normal: np.ndarray) -> float:
+def cofactor_normal(points: np.ndarray, verts: np.ndarray, facet: int, free: int,
+                    block: np.ndarray, rhs: np.ndarray, normal: np.ndarray) -> float:
     """
-    Fill ``normal`` with the cofactor vector N of the facet's differences; return the ratio.
+    Fill ``normal`` with the cofactor vector N of facet ``facet``'s differences; return the ratio.
 
     ``N`` satisfies ``det[y; v_1 - v_0; ...; v_{d-1} - v_0] = y . N`` for every y: it is normal
     to the facet, ``|N|`` is (d - 1)! times its area, and ``(v_0 - c) . N`` is the cone
@@ -141,11 +141,13 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.
     """
     dim = points.shape[1]
     rows = dim - 1
-    base = verts[0]
+    # The facet's row of ``verts`` is indexed in place (a row view would cost two reference
+    # count updates per facet).
+    base = verts[facet, 0]
     for r in range(rows):
         column = 0
         for c in range(dim):
-            value = points[verts[r + 1], c] - points[base, c]
+            value = points[verts[facet, r + 1], c] - points[base, c]
             if c == free:
                 rhs[r] = -value
             else:
