@@ -25,7 +25,7 @@ import numpy as np
 #: SHA-256 of the files whose jitted functions these compile in (grasp_planner.core._jit_cache:
 #: cached on disk only while they match; update with every edit of those files).
 DEPENDENCY_SHA256 = {
-    '_hull_linalg.py': 'fe2996d1bfdf8b7707a66620d8a7f3dc1b58915e495d2ed955adca533782d5cd'}
+    '_hull_linalg.py': '43db609cb46a98394bae4e293c13eaafd2944d857efb71115945e5eb607d3f0b'}
 _JIT = {'cache': recorded(__file__, DEPENDENCY_SHA256), 'nogil': True,
         'error_model': 'numpy'}
 

@@ -17,7 +17,7 @@ import numpy as np
 _JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline='always', **_JIT)
 def _pivot_row(matrix: np.ndarray, k: int, rows: int) -> int:
     """Return the row in k..rows-1 of the largest |matrix[., k]| (partial pivoting)."""
     pick = k
@@ -172,8 +172,11 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, facet: int, free: int
             det = -det
         pivot = block[k, k]
         det *= pivot
+        # The diagonal keeps the pivot's reciprocal: one division per row, not per entry.
+        inverse = 1.0 / pivot
+        block[k, k] = inverse
         for r in range(k + 1, rows):
-            factor = block[r, k] / pivot
+            factor = block[r, k] * inverse
             if factor != 0.0:
                 for c in range(k + 1, rows):
                     block[r, c] -= factor * block[k, c]
@@ -182,7 +185,7 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, facet: int, free: int
         total = rhs[k]
         for c in range(k + 1, rows):
             total -= block[k, c] * rhs[c]
-        rhs[k] = total / block[k, k]
+        rhs[k] = total * block[k, k]
     column = 0
     for c in range(dim):
         if c == free:
