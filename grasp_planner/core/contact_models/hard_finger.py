@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 from grasp_planner.core._typing import FloatArray
@@ -22,6 +23,16 @@ def edge_angles(cone_edges: int) -> FloatArray:
     return 2.0 * np.pi * np.arange(cone_edges) / cone_edges
 
 
+@functools.lru_cache(maxsize=64)
+def _edge_trig(cone_edges: int) -> tuple[FloatArray, FloatArray]:
+    """Return the (m, 1) cosines and sines of the edge angles, read-only (once per m)."""
+    theta = edge_angles(cone_edges)
+    cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    cos.setflags(write=False)
+    sin.setflags(write=False)
+    return cos, sin
+
+
 class HardFinger(PointContactModel):
     """Variables ``[f_x, f_y, f_z]`` (planar ``[f_t, f_n]``) with ``||f_t|| <= mu f_z``."""
 
@@ -40,10 +51,9 @@ class HardFinger(PointContactModel):
         mu = contact.friction
         if contact.dim == 2:
             return np.array([normal + mu * tangent, normal - mu * tangent])
-        theta = edge_angles(check_cone_edges(cone_edges))
+        cos, sin = _edge_trig(check_cone_edges(cone_edges))
         t2 = contact.rotation[:, 1]
-        return np.asarray(normal + mu * (np.cos(theta)[:, None] * tangent
-                                         + np.sin(theta)[:, None] * t2), dtype=np.float64)
+        return np.asarray(normal + mu * (cos * tangent + sin * t2), dtype=np.float64)
 
     def add_cone_rows(self, contact: 'Contact', start: int, rows: ConeRows) -> None:
         """Add the exact friction cone (mu = 0: the tangential forces fixed to 0)."""
