@@ -248,7 +248,7 @@ def closure_margin(unit: FloatArray) -> Optional[float]:
 #: The hull's work arrays of each thread, reused from call to call (fresh arrays of a few
 #: hundred kB cost more in page faults than the build itself at 50 wrenches).
 _WORK = threading.local()
-#: Largest work arrays (in facets) a thread keeps between calls: about 20 MB in 6D.
+#: Largest work arrays (in facets) a thread keeps between calls: about 23 MB in 6D.
 KEPT_FACETS = 1 << 16
 
 
