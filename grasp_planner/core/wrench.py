@@ -10,7 +10,8 @@ from typing import Optional, Sequence
 
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Contact, Grasp
-from grasp_planner.core.contact_models import model_of
+from grasp_planner.core.contact_models import ContactModel, model_of
+from grasp_planner.core.contact_models.hard_finger import edge_trig
 from grasp_planner.core.errors import InvalidInputError
 import numpy as np
 
@@ -100,10 +101,39 @@ def primitive_wrenches(grasp: Grasp, cone_edges: int = 8,
     """
     scale = grasp.torque_scale if torque_scale is None else float(torque_scale)
     assert grasp.center_of_mass is not None
+    if all(c.model is ContactModel.HARD_FINGER and c.dim == 3 for c in grasp.contacts):
+        return _hard_finger_wrenches(grasp, check_cone_edges(cone_edges), scale)
     blocks = [contact_primitive_wrenches(c, grasp.center_of_mass, cone_edges, scale)
               for c in grasp.contacts]
     owner = np.repeat(np.arange(len(blocks)), [len(b) for b in blocks])
     return np.vstack(blocks), owner
+
+
+def _hard_finger_wrenches(grasp: Grasp, cone_edges: int,
+                          scale: float) -> tuple[FloatArray, IntArray]:
+    """
+    Primitive wrenches of a grasp of 3D hard fingers, every contact at once.
+
+    The same products and sums, in the same order, as the hard finger's ``edge_forces`` and
+    :func:`contact_primitive_wrenches` contact by contact, so the same bits; without their
+    per-contact array calls, which cost more than the arithmetic here.
+    """
+    contacts = grasp.contacts
+    assert grasp.center_of_mass is not None
+    normals = np.array([c.normal for c in contacts])[:, np.newaxis, :]
+    t1 = np.array([c.rotation[:, 0] for c in contacts])[:, np.newaxis, :]
+    t2 = np.array([c.rotation[:, 1] for c in contacts])[:, np.newaxis, :]
+    mu = np.array([c.friction for c in contacts], dtype=np.float64)[:, np.newaxis, np.newaxis]
+    cos, sin = edge_trig(cone_edges)
+    forces = normals + mu * (cos * t1 + sin * t2)
+    lever = (np.array([c.position for c in contacts])
+             - np.asarray(grasp.center_of_mass, dtype=np.float64))
+    x, y, z = lever[:, 0, np.newaxis], lever[:, 1, np.newaxis], lever[:, 2, np.newaxis]
+    torques = scale * np.stack([y * forces[..., 2] - z * forces[..., 1],
+                                z * forces[..., 0] - x * forces[..., 2],
+                                x * forces[..., 1] - y * forces[..., 0]], axis=-1)
+    wrenches = np.concatenate([forces, torques], axis=-1).reshape(-1, 6)
+    return wrenches, np.repeat(np.arange(len(contacts)), cone_edges)
 
 
 def wrench_basis(contact: Contact, center_of_mass: FloatArray) -> FloatArray:

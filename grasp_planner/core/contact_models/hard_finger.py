@@ -24,7 +24,7 @@ def edge_angles(cone_edges: int) -> FloatArray:
 
 
 @functools.lru_cache(maxsize=64)
-def _edge_trig(cone_edges: int) -> tuple[FloatArray, FloatArray]:
+def edge_trig(cone_edges: int) -> tuple[FloatArray, FloatArray]:
     """Return the (m, 1) cosines and sines of the edge angles, read-only (once per m)."""
     theta = edge_angles(cone_edges)
     cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
@@ -51,7 +51,7 @@ class HardFinger(PointContactModel):
         mu = contact.friction
         if contact.dim == 2:
             return np.array([normal + mu * tangent, normal - mu * tangent])
-        cos, sin = _edge_trig(check_cone_edges(cone_edges))
+        cos, sin = edge_trig(check_cone_edges(cone_edges))
         t2 = contact.rotation[:, 1]
         return np.asarray(normal + mu * (cos * tangent + sin * t2), dtype=np.float64)
 
