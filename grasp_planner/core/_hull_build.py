@@ -230,6 +230,15 @@ def build(points: np.ndarray, max_facets: int, work: Workspace) -> tuple[
     table_slot = np.empty(64, dtype=np.int64)
     table_key = np.empty(64, dtype=np.uint64)
     table_check = np.empty(64, dtype=np.uint64)
+    # The arrays of one step's new facets, grown with the largest horizon (not allocated per
+    # step).
+    new = np.empty(4 * dim, dtype=np.int64)
+    ridge_verts = np.empty((4 * dim, dim), dtype=np.int64)
+    plane = np.empty((4 * dim, dim + 1))
+    outside = np.empty(4 * dim, dtype=np.int64)
+    back = np.empty(4 * dim, dtype=np.int64)
+    sign = np.empty(4 * dim)
+    error = np.empty(4 * dim)
     for step in range(count):
         apex = -1
         top = 0.0
@@ -304,8 +313,16 @@ def build(points: np.ndarray, max_facets: int, work: Workspace) -> tuple[
             horizon_below = np.concatenate(
                 (horizon_below[:horizon], np.empty(dim * grow - horizon)))
             cap = grow
+        if horizon > new.shape[0]:
+            size = 2 * horizon
+            new = np.empty(size, dtype=np.int64)
+            ridge_verts = np.empty((size, dim), dtype=np.int64)
+            plane = np.empty((size, dim + 1))
+            outside = np.empty(size, dtype=np.int64)
+            back = np.empty(size, dtype=np.int64)
+            sign = np.empty(size)
+            error = np.empty(size)
         # Slots of the new facets: the visible facets' first, then freed ones, then new rows.
-        new = np.empty(horizon, dtype=np.int64)
         spare = 0
         for h in range(horizon):
             if spare < visible_count:
@@ -321,14 +338,9 @@ def build(points: np.ndarray, max_facets: int, work: Workspace) -> tuple[
             free[free_count] = visible_list[i]
             free_count += 1
         # Everything read from the visible facets is copied before any slot is rewritten.
-        ridge_verts = np.empty((horizon, dim), dtype=np.int64)
-        plane = np.empty((horizon, dim + 1))
-        outside = np.empty(horizon, dtype=np.int64)
-        back = np.full(horizon, -1, dtype=np.int64)
-        sign = np.empty(horizon)
-        error = np.empty(horizon)
         for h in range(horizon):
             f = horizon_facet[h]
+            back[h] = -1
             s = horizon_slot[h]
             g = nbrs[f, s]
             for c in range(dim):
