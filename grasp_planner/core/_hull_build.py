@@ -165,8 +165,8 @@ def build(points: np.ndarray, max_facets: int, work: Workspace) -> tuple[
          visible_list, free, horizon_facet, horizon_slot, horizon_below) = workspace(
             4 * (dim + 1) + 16 * count, dim)
         cap = verts.shape[0]
-    alive[:] = False
-    seen[:] = -1
+    # Rows are initialized as they come into use (alive, seen; a new facet's seen is reset at
+    # the end of its step), so work arrays left by a larger hull cost nothing here.
     limit = max(max_facets, 4 * (dim + 1) + 16 * count)
     center = np.zeros(dim)
     chosen = np.empty(dim + 1, dtype=np.int64)
@@ -208,6 +208,7 @@ def build(points: np.ndarray, max_facets: int, work: Workspace) -> tuple[
             return (FLAT_FACET, verts, nbrs, normals, offsets, alive, center, signs,
                     created, work)
         alive[i] = True
+        seen[i] = -1
         signs[i] = 1.0 if cone_determinant(points, verts[i], center, square) > 0.0 else -1.0
     conflict = np.full(count, -1, dtype=np.int64)
     height = np.zeros(count)

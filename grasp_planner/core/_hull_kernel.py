@@ -42,7 +42,7 @@ __all__ = ['hull_metrics', 'OK', 'workspace']
 #: SHA-256 of the files whose jitted functions these compile in (grasp_planner.core._jit_cache:
 #: cached on disk only while they match; update with every edit of those files).
 DEPENDENCY_SHA256 = {
-    '_hull_build.py': '5065f2d8158eff032273490de020ca968dc17dee1b4af60b25ca447a8569106f',
+    '_hull_build.py': '1cae135ad7f6b012c9ef572d69b441c434e05cc1c05babcd80dcdd69a6394ad3',
     '_hull_linalg.py': '43db609cb46a98394bae4e293c13eaafd2944d857efb71115945e5eb607d3f0b'}
 _JIT = {'cache': recorded(__file__, DEPENDENCY_SHA256), 'nogil': True,
         'error_model': 'numpy'}
