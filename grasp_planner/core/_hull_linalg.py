@@ -17,7 +17,7 @@ import numpy as np
 _JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline='always', **_JIT)
 def _pivot_row(matrix: np.ndarray, k: int, rows: int) -> int:
     """Return the row in k..rows-1 of the largest |matrix[., k]| (partial pivoting)."""
     pick = k
@@ -127,10 +127,10 @@ def cone_determinant(points: np.ndarray, verts: np.ndarray, center: np.ndarray,
 
 
 @numba.njit(**_JIT)
-def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.ndarray,
-                    rhs: np.ndarray, normal: np.ndarray) -> float:
+def cofactor_normal(points: np.ndarray, verts: np.ndarray, facet: int, free: int,
+                    block: np.ndarray, rhs: np.ndarray, normal: np.ndarray) -> float:
     """
-    Fill ``normal`` with the cofactor vector N of the facet's differences; return the ratio.
+    Fill ``normal`` with the cofactor vector N of facet ``facet``'s differences; return the ratio.
 
     ``N`` satisfies ``det[y; v_1 - v_0; ...; v_{d-1} - v_0] = y . N`` for every y: it is normal
     to the facet, ``|N|`` is (d - 1)! times its area, and ``(v_0 - c) . N`` is the cone
@@ -141,11 +141,13 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.
     """
     dim = points.shape[1]
     rows = dim - 1
-    base = verts[0]
+    # The facet's row of ``verts`` is indexed in place (a row view would cost two reference
+    # count updates per facet).
+    base = verts[facet, 0]
     for r in range(rows):
         column = 0
         for c in range(dim):
-            value = points[verts[r + 1], c] - points[base, c]
+            value = points[verts[facet, r + 1], c] - points[base, c]
             if c == free:
                 rhs[r] = -value
             else:
@@ -170,8 +172,11 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.
             det = -det
         pivot = block[k, k]
         det *= pivot
+        # The diagonal keeps the pivot's reciprocal: one division per row, not per entry.
+        inverse = 1.0 / pivot
+        block[k, k] = inverse
         for r in range(k + 1, rows):
-            factor = block[r, k] / pivot
+            factor = block[r, k] * inverse
             if factor != 0.0:
                 for c in range(k + 1, rows):
                     block[r, c] -= factor * block[k, c]
@@ -180,7 +185,7 @@ def cofactor_normal(points: np.ndarray, verts: np.ndarray, free: int, block: np.
         total = rhs[k]
         for c in range(k + 1, rows):
             total -= block[k, c] * rhs[c]
-        rhs[k] = total / block[k, k]
+        rhs[k] = total * block[k, k]
     column = 0
     for c in range(dim):
         if c == free:
