@@ -1,13 +1,21 @@
 """
 Benchmark of batched force closure decisions (``grasp_planner.core.closure_fast``).
 
-Random grasps (3 and 4 hard fingers, m = 8, friction uniform in [0.1, 1.2], normals tilted up
-to about 1 rad from the inward radial direction, random centre of mass) and near-boundary
-grasps (the friction of a random grasp moved to within a relative 1e-2 ... 1e-9 of its closure
-threshold, found by bisection on mu) are decided by ``closure_decisions`` in batches; the
-baseline is ``scipy.optimize.linprog`` (HiGHS) on each grasp's closure LP
-(``bench.baselines.closure_lp``), in the same process. Every decision is compared with that of
-``evaluate_wrenches`` (the closure LP with its tolerance, then the hull), the oracle.
+Grasps: random ones (3 and 4 hard fingers on the unit sphere, m = 8, friction uniform in
+[0.1, 1.2] per finger, normals tilted up to about 1 rad from the inward radial direction, a
+random centre of mass), and near-threshold ones: random 3-finger grasps with one friction
+coefficient for all fingers, bisected (40 steps on mu in [0, 3]) to the friction at which the
+closure LP's optimum t* reaches evaluate_wrenches' tolerance 1e-6 (t* from the compiled
+simplex's checked combinations), then moved a relative +-1e-2, 1e-4, 1e-6 or 1e-9 from it.
+Their wrenches are those of ``primitive_wrenches(Grasp(...), 8)`` (built for all grasps at
+once by ``batch_wrenches``; test/test_core_closure_fast.py compares the two).
+
+Identity: every grasp's certificate (``certify_closure``) is compared with the decision of
+``evaluate_wrenches``, the oracle; ``closure_decisions`` leaves the undecided ones to that
+oracle, so its decisions differ from the oracle's exactly where a certificate does. Speed: on a
+sample of each row, ``closure_decisions`` with its default exact test (``evaluate_wrenches``
+for the undecided sets) against ``scipy.optimize.linprog`` (HiGHS) on each grasp's closure LP
+(``bench.baselines.closure_lp``), in the same process.
 
 Run it through ``make bench`` (bench/run.py) or alone: ``python -m bench.bench_closure
 [--grasps N]``.
@@ -19,81 +27,147 @@ import argparse
 import time
 
 from bench.baselines import closure_lp
-from grasp_planner.core import Contact, evaluate_wrenches, Grasp, primitive_wrenches
-from grasp_planner.core.closure_fast import certify_closure, closure_decisions, UNDECIDED
+from bench.exact_lp import exact_margin
+from grasp_planner.core import Contact, evaluate_wrenches, Grasp
+from grasp_planner.core._fast_hull import KERNELS
+from grasp_planner.core._perturb import PerturbedArrays
+from grasp_planner.core._robust_fast import batch_wrenches
+from grasp_planner.core.closure_fast import (
+    certified_margins,
+    closure_decisions,
+    IN_CLOSURE,
+    NOT_IN_CLOSURE,
+    UNDECIDED,
+)
+from grasp_planner.core.contact import default_tangent
+from grasp_planner.core.quality import _closure_margin
 import numpy as np
 
-#: Grasps of each kind (random, near-boundary) in a full run; the quick run uses far fewer.
-GRASPS = 50_000
-#: Relative offsets of the friction from the closure threshold in the near-boundary set.
-OFFSETS = (-1e-2, -1e-4, -1e-6, -1e-9, 1e-9, 1e-6, 1e-4, 1e-2)
+#: Grasps in a full run: a quarter random with 3 fingers, a quarter with 4, half near the
+#: threshold (an eighth at each offset).
+GRASPS = 100_000
+#: Grasps per row whose batched decisions are timed (with the exact test where undecided).
+TIMED = 1000
+#: Grasps per row on which the linprog baseline is timed.
+BASELINE = 300
+#: Grasps per row solved in exact rational arithmetic (bench.exact_lp) and by HiGHS alone.
+EXACT = 100
+#: Relative offsets of the friction from the threshold, in pairs -x, +x.
+OFFSETS = (1e-2, 1e-4, 1e-6, 1e-9)
+#: The closure LP tolerance of evaluate_wrenches (DEFAULT_TOLERANCES.closure).
+LP_TOLERANCE = 1e-6
+#: Cone edges per contact.
+EDGES = 8
 
 
-def random_contacts(rng: np.random.Generator, fingers: int) -> tuple[list[Contact], np.ndarray]:
-    """Return random hard-finger contacts on the unit sphere and a centre of mass."""
-    contacts = []
-    for _ in range(fingers):
-        outward = rng.normal(size=3)
-        outward /= np.linalg.norm(outward)
-        tilt = rng.normal(size=3)
-        tilt -= (tilt @ outward) * outward
-        tilt *= rng.uniform(-1.0, 1.0) / np.linalg.norm(tilt)
-        contacts.append(Contact(outward, -outward + tilt, float(rng.uniform(0.1, 1.2))))
-    return contacts, 0.2 * rng.uniform(-1.0, 1.0, size=3) / np.sqrt(3.0)
+def random_arrays(rng: np.random.Generator, count: int, fingers: int) -> PerturbedArrays:
+    """Return contact arrays of ``count`` random grasps (centre of mass moved to the origin)."""
+    outward = rng.normal(size=(count, fingers, 3))
+    outward /= np.linalg.norm(outward, axis=-1, keepdims=True)
+    tilt = rng.normal(size=(count, fingers, 3))
+    tilt -= np.sum(tilt * outward, axis=-1, keepdims=True) * outward
+    tilt *= rng.uniform(-1.0, 1.0, (count, fingers, 1)) / np.linalg.norm(
+        tilt, axis=-1, keepdims=True)
+    normals = tilt - outward
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    center = 0.2 * rng.uniform(-1.0, 1.0, (count, 1, 3)) / np.sqrt(3.0)
+    tangents = np.array([[default_tangent(n) for n in grasp] for grasp in normals])
+    friction = rng.uniform(0.1, 1.2, (count, fingers))
+    return PerturbedArrays(outward - center, normals, tangents, friction)
 
 
-def with_friction(contacts: list[Contact], center: np.ndarray, friction: float) -> np.ndarray:
-    """Return the primitive wrenches of the grasp with every friction set to ``friction``."""
-    grasp = Grasp([Contact(c.position, c.normal, friction, tangent=c.tangent)
-                   for c in contacts], center)
-    return primitive_wrenches(grasp, 8)[0]
+def nominal(fingers: int) -> Grasp:
+    """Return a grasp of ``fingers`` hard fingers with its centre of mass at the origin."""
+    contacts = [Contact(np.eye(3)[i % 3], -np.eye(3)[i % 3], 0.5) for i in range(fingers)]
+    return Grasp(contacts, np.zeros(3))
 
 
-def random_sets(rng: np.random.Generator, count: int, fingers: int) -> np.ndarray:
-    """Return (count, 8 fingers, 6) wrenches of random grasps."""
-    sets = []
-    for _ in range(count):
-        contacts, center = random_contacts(rng, fingers)
-        sets.append(primitive_wrenches(Grasp(contacts, center), 8)[0])
-    return np.array(sets)
+def grasp_of(arrays: PerturbedArrays, index: int) -> Grasp:
+    """Return grasp ``index`` of the arrays as a Grasp (the tests compare its wrenches)."""
+    contacts = [Contact(arrays.positions[index, i], arrays.normals[index, i],
+                        float(arrays.friction[index, i]), tangent=arrays.tangents[index, i])
+                for i in range(arrays.positions.shape[1])]
+    return Grasp(contacts, np.zeros(3))
 
 
-def near_boundary_sets(rng: np.random.Generator, count: int) -> np.ndarray:
-    """Return wrenches of 3-finger grasps with friction near their closure threshold."""
-    bases = []
-    while len(bases) * len(OFFSETS) < count:
-        contacts, center = random_contacts(rng, 3)
-        if closure_decisions(with_friction(contacts, center, 3.0)[None])[0]:
-            bases.append((contacts, center))
-    low, high = np.zeros(len(bases)), np.full(len(bases), 3.0)
+def wrenches_of(arrays: PerturbedArrays, friction: np.ndarray = None) -> np.ndarray:
+    """Return (S, 8 fingers, 6) primitive wrenches, friction (S,) for all fingers if given."""
+    if friction is not None:
+        shape = arrays.positions.shape[:2]
+        arrays = PerturbedArrays(arrays.positions, arrays.normals, arrays.tangents,
+                                 np.broadcast_to(np.asarray(friction)[:, None], shape).copy())
+    return batch_wrenches(nominal(arrays.positions.shape[1]), arrays, EDGES)[0]
+
+
+def inside(wrenches: np.ndarray) -> np.ndarray:
+    """Tell, per set, whether a checked combination puts t* above the LP tolerance."""
+    codes, margins = certified_margins(wrenches)
+    return (codes == IN_CLOSURE) | ((codes == UNDECIDED) & (margins > LP_TOLERANCE))
+
+
+def thresholds(rng: np.random.Generator, count: int) -> tuple[PerturbedArrays, np.ndarray]:
+    """Return ``count`` random 3-finger grasps and the friction of their LP threshold."""
+    names = ('positions', 'normals', 'tangents', 'friction')
+    parts: list[list[np.ndarray]] = [[] for _ in names]
+    found = 0
+    while found < count:
+        arrays = random_arrays(rng, 2 * count, 3)
+        closed = np.flatnonzero(inside(wrenches_of(arrays, np.full(2 * count, 3.0))))
+        closed = closed[:count - found]
+        for part, name in zip(parts, names):
+            part.append(getattr(arrays, name)[closed])
+        found += closed.size
+    bases = PerturbedArrays(*(np.concatenate(part) for part in parts))
+    low, high = np.zeros(count), np.full(count, 3.0)
     for _ in range(40):
         middle = 0.5 * (low + high)
-        inside = closure_decisions(np.array([with_friction(c, p, m)
-                                             for (c, p), m in zip(bases, middle)]))
-        high = np.where(inside, middle, high)
-        low = np.where(inside, low, middle)
-    sets = [with_friction(c, p, float(h) * (1.0 + offset))
-            for (c, p), h in zip(bases, high) for offset in OFFSETS]
-    return np.array(sets[:count])
+        closed = inside(wrenches_of(bases, middle))
+        high = np.where(closed, middle, high)
+        low = np.where(closed, low, middle)
+    return bases, high
 
 
-def measure(wrenches: np.ndarray, baseline_count: int) -> dict[str, float]:
-    """Time the batched decisions and the linprog baseline; compare with the oracle."""
-    closure_decisions(wrenches[:4])
-    start = time.perf_counter()
-    fast = closure_decisions(wrenches)
-    fast_time = (time.perf_counter() - start) / len(wrenches)
-    codes = certify_closure(wrenches)
-    sample = wrenches[:baseline_count]
-    start = time.perf_counter()
-    for w in sample:
-        closure_lp(w)
-    lp_time = (time.perf_counter() - start) / len(sample)
+def measure(wrenches: np.ndarray) -> dict[str, float]:
+    """Compare the certificates with the oracle on every set; time a sample of them."""
+    codes, margins = certified_margins(wrenches)
     expected = np.array([evaluate_wrenches(w).force_closure for w in wrenches])
+    decided = np.where(codes == UNDECIDED, expected, codes == IN_CLOSURE)
+    assert np.array_equal(decided, closure_decisions(wrenches, lambda s: bool(expected[s])))
+    wrong = int(np.count_nonzero((codes == IN_CLOSURE) & ~expected)
+                + np.count_nonzero((codes == NOT_IN_CLOSURE) & expected))
+    sample = wrenches[:TIMED]
+    closure_decisions(sample[:4])
+    start = time.perf_counter()
+    closure_decisions(sample)
+    fast = (time.perf_counter() - start) / len(sample)
+    start = time.perf_counter()
+    for w in wrenches[:BASELINE]:
+        closure_lp(w)
+    lp = (time.perf_counter() - start) / min(BASELINE, len(wrenches))
     return {'count': len(wrenches), 'closure': float(np.mean(expected)),
-            'fast_us': 1e6 * fast_time, 'lp_us': 1e6 * lp_time,
             'exact': int(np.count_nonzero(codes == UNDECIDED)),
-            'mismatches': int(np.count_nonzero(fast != expected))}
+            'exact_timed': int(np.count_nonzero(codes[:TIMED] == UNDECIDED)),
+            'fast_us': 1e6 * fast, 'lp_us': 1e6 * lp, 'mismatches': wrong,
+            **against_exact(wrenches[:EXACT], codes[:EXACT], margins[:EXACT],
+                            expected[:EXACT])}
+
+
+def against_exact(wrenches: np.ndarray, codes: np.ndarray, margins: np.ndarray,
+                  expected: np.ndarray) -> dict[str, float]:
+    """Compare the oracle, HiGHS's t*, the certificates and their t* with the exact LP."""
+    oracle_wrong, certified_wrong, highs_error, simplex_error = 0, 0, 0.0, 0.0
+    for w, code, margin, closure in zip(wrenches, codes, margins, expected):
+        unit = w / np.max(np.linalg.norm(w, axis=1))
+        exact = exact_margin(unit)
+        above = exact > LP_TOLERANCE
+        oracle_wrong += int(closure != above)
+        certified_wrong += int(code != UNDECIDED and (code == IN_CLOSURE) != above)
+        highs_error = max(highs_error, abs(_closure_margin(unit) - float(exact)))
+        if margin > 0.0:
+            simplex_error = max(simplex_error, abs(margin - float(exact)))
+    return {'sampled': len(wrenches), 'oracle_wrong': oracle_wrong,
+            'certified_wrong': certified_wrong, 'highs_error': highs_error,
+            'simplex_error': simplex_error}
 
 
 def run(quick: bool = False, grasps: int = GRASPS) -> str:
@@ -105,42 +179,74 @@ def run(quick: bool = False, grasps: int = GRASPS) -> str:
     quick : bool
         A few hundred grasps: checks that the script runs, not a measurement.
     grasps : int
-        Grasps of each kind (random, near-boundary).
+        Grasps in all (a quarter random with 3 fingers, a quarter with 4, half near the
+        threshold).
 
     """
-    count = 200 if quick else int(grasps)
+    count = 320 if quick else int(grasps)
+    KERNELS.wait()
     rng = np.random.default_rng(0)
-    rows = [('random, 3 fingers', random_sets(rng, count // 2, 3)),
-            ('random, 4 fingers', random_sets(rng, count - count // 2, 4)),
-            ('near the threshold, 3 fingers', near_boundary_sets(rng, count))]
+    rows = [('random, 3 fingers', wrenches_of(random_arrays(rng, count // 4, 3))),
+            ('random, 4 fingers', wrenches_of(random_arrays(rng, count // 4, 4)))]
+    bases, high = thresholds(rng, max(1, count // (4 * len(OFFSETS))))
+    for offset in OFFSETS:
+        # Both sides of the threshold, interleaved, so that each timed sample has both.
+        sets = np.stack([wrenches_of(bases, high * (1.0 - offset)),
+                         wrenches_of(bases, high * (1.0 + offset))], axis=1)
+        rows.append((f'near the threshold, +-{offset:.0e}', sets.reshape(-1, *sets.shape[2:])))
     lines = [
         '## Batched force closure decisions',
         '',
         '`closure_decisions(wrenches)` on (S, N, 6) batches of primitive wrenches (m = 8): '
         'a compiled simplex per set whose answer is checked against the wrenches (Farkas '
-        'plane, dual bound or a certified positive combination), `evaluate_wrenches` where '
-        'no check is conclusive. Baseline: `scipy.optimize.linprog` (HiGHS) on the closure '
-        'LP of each grasp (`bench.baselines.closure_lp`), on the first 1000 grasps of the '
-        'same batch, same process. Oracle: `evaluate_wrenches` on every grasp. Near the '
-        'threshold: 3-finger grasps whose friction is within a relative 1e-2, 1e-4, 1e-6 '
-        'or 1e-9 of its closure threshold (bisection on mu). Command: '
+        'plane, dual bound or a certified positive combination, each with a margin of 10 '
+        'times the LP tolerance or more), `evaluate_wrenches` where no check is conclusive. '
+        'Near the threshold: 3-finger grasps, one friction for all fingers, bisected to where '
+        'the closure LP optimum t* reaches the tolerance 1e-6 of `evaluate_wrenches` (its '
+        'closure threshold), then moved a relative -x and +x (half the row each). '
+        'Identity: the certificate of every grasp against `evaluate_wrenches` (the oracle; '
+        "the undecided grasps get the oracle's answer). Speed: `closure_decisions` with its "
+        f'exact test on the first {TIMED} grasps of each row against '
+        '`scipy.optimize.linprog` (HiGHS) on the closure LP of each of the first '
+        f'{BASELINE} (`bench.baselines.closure_lp`), same process. Command: '
         f'`.venv/bin/python -m bench.bench_closure --grasps {count}` (or `make bench`).',
         '',
-        '| grasps | count | in closure | batched [us/grasp] | linprog [us/grasp] | ratio | '
-        'left to the exact test | decisions differing from the oracle |',
+        '| grasps | count | in closure | left to the exact test | decisions differing from '
+        'the oracle | batched [us/grasp] | linprog [us/grasp] | ratio |',
         '|---|---|---|---|---|---|---|---|',
     ]
-    total, wrong = 0, 0
+    total, wrong, slow, exact_lines = 0, 0, [], []
     for name, wrenches in rows:
-        result = measure(wrenches, min(1000, len(wrenches)))
+        result = measure(wrenches)
+        exact_lines.append(
+            f"| {name} | {result['sampled']} | {result['oracle_wrong']} | "
+            f"{result['highs_error']:.1e} | {result['simplex_error']:.1e} | "
+            f"{result['certified_wrong']} |")
         total += result['count']
         wrong += result['mismatches']
+        ratio = result['lp_us'] / result['fast_us']
+        if ratio < 100.0:
+            slow.append(name)
         lines.append(
-            f"| {name} | {result['count']} | {result['closure']:.2f} | "
-            f"{result['fast_us']:.1f} | {result['lp_us']:.0f} | "
-            f"{result['lp_us'] / result['fast_us']:.0f} | {result['exact']} | "
-            f"{result['mismatches']} |")
-    lines += ['', f'{total} grasps, {wrong} decisions differing from the oracle.', '']
+            f"| {name} | {result['count']} | {result['closure']:.2f} | {result['exact']} | "
+            f"{result['mismatches']} | {result['fast_us']:.1f} | {result['lp_us']:.0f} | "
+            f'{ratio:.0f} |')
+    met = not wrong and not slow and total >= 100_000
+    lines += ['', f'{total} grasps, {wrong} decisions differing from the oracle.', '',
+              'Target 2 (at least 100x linprog per grasp, identical decisions on 100,000 '
+              f"random and near-threshold grasps): **{'met' if met else 'not met'}**"
+              + ('' if not slow else f" (below 100x: {', '.join(slow)})") + '.', '',
+              f'The oracle against the exact LP, on the first {EXACT} grasps of each row: the '
+              'closure LP solved in rational arithmetic on the same float data '
+              '(`bench.exact_lp`, no rounding, no tolerance), its decision t* > 1e-6 against '
+              "`evaluate_wrenches`' decision; the t* that HiGHS alone reports "
+              "(`quality._closure_margin`, the oracle's LP where the certificates do not "
+              "decide) and the compiled simplex's checked t* (`certified_margins`, where it "
+              'has one) against the exact t*.', '',
+              '| grasps | sampled | oracle decisions differing from the exact LP | '
+              'largest abs(HiGHS t* - exact t*) | largest abs(simplex t* - exact t*) | '
+              'certificates contradicting the exact LP |',
+              '|---|---|---|---|---|---|', *exact_lines, '']
     return '\n'.join(lines)
 
 

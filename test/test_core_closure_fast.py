@@ -1,5 +1,8 @@
 """Tests of the batched closure decisions and of robust_quality(with_epsilon=False)."""
 
+from pathlib import Path
+import sys
+
 from grasp_factories import planar_pair, random_grasp, tripod
 from grasp_planner.core import (
     Contact,
@@ -13,6 +16,7 @@ from grasp_planner.core import (
 from grasp_planner.core._perturb import perturbed_arrays
 from grasp_planner.core._robust_fast import batch_wrenches, closure_samples
 from grasp_planner.core.closure_fast import (
+    certified_margins,
     certify_closure,
     closure_decisions,
     IN_CLOSURE,
@@ -22,7 +26,18 @@ from grasp_planner.core.closure_fast import (
 from grasp_planner.core.robust import perturbed_grasps, robust_quality, Uncertainty
 import numpy as np
 import pytest
-from test_core_robust import loop_robust
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.bench_closure import (  # noqa: E402, I100
+    grasp_of,
+    LP_TOLERANCE,
+    random_arrays,
+    thresholds,
+    wrenches_of,
+)
+from bench.exact_lp import exact_margin  # noqa: E402
+from test_core_robust import loop_robust  # noqa: E402
 
 
 def with_friction(grasp, friction):
@@ -89,6 +104,41 @@ def test_near_boundary_grasps_decided_as_evaluate_wrenches():
     # The sets within 1e-6 of the threshold are left to the exact test.
     assert np.count_nonzero(codes == UNDECIDED) > 0
     np.testing.assert_array_equal(closure_decisions(wrenches), expected)
+
+
+def test_bench_grasps_decided_as_evaluate_wrenches():
+    # A small copy of bench.bench_closure: random 3- and 4-finger grasps, and grasps within a
+    # relative 1e-2 ... 1e-9 of their LP threshold on both sides.
+    rng = np.random.default_rng(12)
+    random3, random4 = random_arrays(rng, 60, 3), random_arrays(rng, 60, 4)
+    for arrays in (random3, random4):
+        for index in range(3):
+            own, _ = primitive_wrenches(grasp_of(arrays, index), 8)
+            np.testing.assert_allclose(wrenches_of(arrays)[index], own, atol=1e-14)
+    bases, high = thresholds(rng, 25)
+    offsets = (1e-2, 1e-4, 1e-6, 1e-9)
+    near = {(sign, offset): wrenches_of(bases, high * (1.0 + sign * offset))
+            for offset in offsets for sign in (-1.0, 1.0)}
+    groups = [wrenches_of(random3), wrenches_of(random4), np.concatenate(list(near.values()))]
+    assert sum(len(wrenches) for wrenches in groups) == 320
+    for wrenches in groups:
+        expected = oracle(wrenches)
+        codes = certify_closure(wrenches)
+        assert not np.any((codes == IN_CLOSURE) & ~expected)
+        assert not np.any((codes == NOT_IN_CLOSURE) & expected)
+        np.testing.assert_array_equal(closure_decisions(wrenches), expected)
+    # The grasps a relative 1e-2 away lie on their side of the threshold.
+    assert not np.any(oracle(near[(-1.0, 1e-2)])) and np.all(oracle(near[(1.0, 1e-2)]))
+    # Against the LP solved exactly: the certificates never contradict it, and the simplex's
+    # checked margin is the exact optimum to roundoff.
+    closest = np.concatenate([near[(sign, offset)][:4] for offset in offsets[2:]
+                              for sign in (-1.0, 1.0)])
+    close_codes, close_margins = certified_margins(closest)
+    for w, code, margin in zip(closest, close_codes, close_margins):
+        exact = exact_margin(w / np.max(np.linalg.norm(w, axis=1)))
+        assert code == UNDECIDED or (code == IN_CLOSURE) == (exact > LP_TOLERANCE)
+        if margin > 0.0:
+            assert abs(margin - float(exact)) < 1e-12
 
 
 def test_degenerate_and_small_sets():

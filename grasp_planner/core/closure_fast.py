@@ -53,7 +53,8 @@ MAX_ZERO_MARGIN = 1e-8
 #: Largest residual |W^T beta| of a projected combination that a certificate accepts.
 MAX_RESIDUAL = 1e-10
 
-__all__ = ['certify_closure', 'closure_decisions', 'IN_CLOSURE', 'NOT_IN_CLOSURE', 'UNDECIDED']
+__all__ = ['certified_margins', 'certify_closure', 'closure_decisions', 'IN_CLOSURE',
+           'NOT_IN_CLOSURE', 'UNDECIDED']
 
 
 def certify_closure(wrenches: FloatArray, multiplicity: Optional[IntArray] = None,
@@ -76,25 +77,48 @@ def certify_closure(wrenches: FloatArray, multiplicity: Optional[IntArray] = Non
         :data:`NOT_IN_CLOSURE`, :data:`IN_CLOSURE` or :data:`UNDECIDED` per set.
 
     """
+    return certified_margins(wrenches, multiplicity, distinct)[0]
+
+
+def certified_margins(wrenches: FloatArray, multiplicity: Optional[IntArray] = None,
+                      distinct: Optional[IntArray] = None) -> tuple[IntArray, FloatArray]:
+    """
+    Decide force closure as :func:`certify_closure`, with each set's certified LP margin.
+
+    Parameters are those of :func:`certify_closure`.
+
+    Returns
+    -------
+    codes : (S,) int
+        As :func:`certify_closure` returns them.
+    margins : (S,) float
+        A lower bound on the closure LP's optimum t* from a checked positive combination (the
+        optimum itself, to roundoff, when the simplex ended optimal), for the sets in closure
+        and for the undecided sets that have one; -1.0 for a set whose LP a Farkas plane
+        proves infeasible; 0.0 otherwise.
+
+    """
     points = np.asarray(wrenches, dtype=np.float64)
     count, size, dim = points.shape
     copies = np.ones(count) if multiplicity is None else np.asarray(multiplicity, float)
     real = np.full(count, float(size)) if distinct is None else np.asarray(distinct, float)
     result = np.full(count, UNDECIDED, dtype=np.int64)
+    margins = np.zeros(count)
     if count == 0:
-        return result
+        return result, margins
     scale = np.max(np.linalg.norm(points, axis=2), axis=1)
     live = scale > 0.0
     result[~live] = NOT_IN_CLOSURE
     todo = np.flatnonzero(live & (real >= dim + 1))
     if todo.size:
         unit = np.ascontiguousarray(points[todo] / scale[todo, None, None])
-        codes, _ = decide_batch(unit, real[todo], copies[todo], DECISIVE_MARGIN,
-                                MAX_ZERO_MARGIN, MAX_RESIDUAL, MIN_CERTIFIED_RADIUS)
+        codes, bounds = decide_batch(unit, real[todo], copies[todo], DECISIVE_MARGIN,
+                                     MAX_ZERO_MARGIN, MAX_RESIDUAL, MIN_CERTIFIED_RADIUS)
         result[todo] = codes
+        margins[todo] = bounds
     # Fewer than n + 1 wrenches: never in closure (evaluate_wrenches runs no LP either).
     result[live & (real < dim + 1)] = NOT_IN_CLOSURE
-    return result
+    return result, margins
 
 
 def closure_decisions(wrenches: FloatArray,
