@@ -13,7 +13,8 @@ from grasp_planner.core import (
     InvalidInputError,
     primitive_wrenches,
 )
-from grasp_planner.core._perturb import perturbed_arrays
+from grasp_planner.core._fast_hull import oracle_path
+from grasp_planner.core._perturb import perturbed_arrays, PerturbedArrays
 from grasp_planner.core._robust_fast import batch_wrenches, closure_samples
 from grasp_planner.core.closure_fast import (
     certified_margins,
@@ -139,6 +140,33 @@ def test_bench_grasps_decided_as_evaluate_wrenches():
         assert code == UNDECIDED or (code == IN_CLOSURE) == (exact > LP_TOLERANCE)
         if margin > 0.0:
             assert abs(margin - float(exact)) < 1e-12
+
+
+#: A random 3-finger grasp (bench.bench_closure's generator, seed 0, grasp 16101) on whose
+#: wrenches the compiled simplex meets a basis singular to machine precision.
+SINGULAR_BASIS = PerturbedArrays(
+    np.array([[[-0.48358949404671897, -0.424987085236146, 0.8651247879705377],
+               [-0.4995337412517896, 0.9058013101176574, -0.2852557171696973],
+               [-0.86686119546246, 0.704047482978316, 0.08468508789549832]]]),
+    np.array([[[0.3208999675667817, 0.6701349798596227, -0.6692849315382661],
+               [0.6887608663449764, -0.7192785151576709, -0.09081237043648878],
+               [0.5027139418859624, -0.625851266507609, 0.5963127408032627]]]),
+    np.array([[[0.9471130929385564, -0.2270545037394704, 0.22676649116653977],
+               [0.06280752637582228, -0.065590405204149, 0.9958680200587355],
+               [0.8644528284605686, 0.3639575773968487, -0.34677974165446834]]]),
+    np.array([[0.31649133939731705, 1.1065805094003793, 0.3548676497319354]]))
+
+
+def test_singular_basis_is_left_to_the_exact_test():
+    single = wrenches_of(SINGULAR_BASIS)
+    batch = np.concatenate([single, wrenches_of(random_arrays(np.random.default_rng(4), 5, 3))])
+    expected = oracle(batch)
+    with oracle_path():
+        assert evaluate_wrenches(single[0]).force_closure == expected[0]
+    codes = certify_closure(batch)
+    assert not np.any((codes == IN_CLOSURE) & ~expected)
+    assert not np.any((codes == NOT_IN_CLOSURE) & expected)
+    np.testing.assert_array_equal(closure_decisions(batch), expected)
 
 
 def test_degenerate_and_small_sets():

@@ -112,13 +112,36 @@ def certified_margins(wrenches: FloatArray, multiplicity: Optional[IntArray] = N
     todo = np.flatnonzero(live & (real >= dim + 1))
     if todo.size:
         unit = np.ascontiguousarray(points[todo] / scale[todo, None, None])
-        codes, bounds = decide_batch(unit, real[todo], copies[todo], DECISIVE_MARGIN,
-                                     MAX_ZERO_MARGIN, MAX_RESIDUAL, MIN_CERTIFIED_RADIUS)
-        result[todo] = codes
-        margins[todo] = bounds
+        result[todo], margins[todo] = _decide(unit, real[todo], copies[todo])
     # Fewer than n + 1 wrenches: never in closure (evaluate_wrenches runs no LP either).
     result[live & (real < dim + 1)] = NOT_IN_CLOSURE
     return result, margins
+
+
+def _decide(unit: FloatArray, real: FloatArray,
+            copies: FloatArray) -> tuple[IntArray, FloatArray]:
+    """
+    Run the compiled decisions; a set whose simplex meets a singular basis stays undecided.
+
+    numba's ``np.linalg.solve`` raises LinAlgError on a basis matrix singular to machine
+    precision (seen on one random 3-finger grasp in 25,000): the batch is then decided set by
+    set and only that set is left to the exact test.
+    """
+    try:
+        return decide_batch(unit, real, copies, DECISIVE_MARGIN, MAX_ZERO_MARGIN,
+                            MAX_RESIDUAL, MIN_CERTIFIED_RADIUS)
+    except np.linalg.LinAlgError:
+        codes = np.full(unit.shape[0], UNDECIDED, dtype=np.int64)
+        bounds = np.zeros(unit.shape[0])
+        for s in range(unit.shape[0]):
+            try:
+                single = decide_batch(unit[s:s + 1], real[s:s + 1], copies[s:s + 1],
+                                      DECISIVE_MARGIN, MAX_ZERO_MARGIN, MAX_RESIDUAL,
+                                      MIN_CERTIFIED_RADIUS)
+            except np.linalg.LinAlgError:
+                continue
+            codes[s], bounds[s] = single[0][0], single[1][0]
+        return codes, bounds
 
 
 def closure_decisions(wrenches: FloatArray,
