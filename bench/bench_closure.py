@@ -233,8 +233,8 @@ def run(quick: bool = False, grasps: int = GRASPS) -> str:
             f'{ratio:.0f} |')
     met = not wrong and not slow and total >= 100_000
     lines += ['', f'{total} grasps, {wrong} decisions differing from the oracle.', '',
-              'Target 2 (at least 100x linprog per grasp, identical decisions on 100,000 '
-              f"random and near-threshold grasps): **{'met' if met else 'not met'}**"
+              'Issue 18, target 2 (at least 100x linprog per grasp, identical decisions on '
+              f"100,000 random and near-threshold grasps): **{'met' if met else 'not met'}**"
               + ('' if not slow else f" (below 100x: {', '.join(slow)})") + '.', '',
               f'The oracle against the exact LP, on the first {EXACT} grasps of each row: the '
               'closure LP solved in rational arithmetic on the same float data '
@@ -246,7 +246,15 @@ def run(quick: bool = False, grasps: int = GRASPS) -> str:
               '| grasps | sampled | oracle decisions differing from the exact LP | '
               'largest abs(HiGHS t* - exact t*) | largest abs(simplex t* - exact t*) | '
               'certificates contradicting the exact LP |',
-              '|---|---|---|---|---|---|', *exact_lines, '']
+              '|---|---|---|---|---|---|', *exact_lines, '',
+              'Near the threshold the grasps left to the exact test are those whose t* lies '
+              "between the certificates' margins (a dual bound of 1e-8, a combination or a "
+              'Farkas plane of 1e-5). There the decision of `evaluate_wrenches` is the one of '
+              "HiGHS's t*, which exceeds the exact t* by up to the largest difference above "
+              '(HiGHS accepts a primal infeasibility of 1e-7), while the simplex is within '
+              'roundoff of it: a certificate on the exact LP, however tight, would differ from '
+              'the oracle on the grasps counted in the third column; so would any narrower '
+              'margin, by the size of that difference.', '']
     return '\n'.join(lines)
 
 
