@@ -1,5 +1,8 @@
 """Tests of the batched closure decisions and of robust_quality(with_epsilon=False)."""
 
+from pathlib import Path
+import sys
+
 from grasp_factories import planar_pair, random_grasp, tripod
 from grasp_planner.core import (
     Contact,
@@ -10,9 +13,11 @@ from grasp_planner.core import (
     InvalidInputError,
     primitive_wrenches,
 )
-from grasp_planner.core._perturb import perturbed_arrays
+from grasp_planner.core._fast_hull import oracle_path
+from grasp_planner.core._perturb import perturbed_arrays, PerturbedArrays
 from grasp_planner.core._robust_fast import batch_wrenches, closure_samples
 from grasp_planner.core.closure_fast import (
+    certified_margins,
     certify_closure,
     closure_decisions,
     IN_CLOSURE,
@@ -22,7 +27,18 @@ from grasp_planner.core.closure_fast import (
 from grasp_planner.core.robust import perturbed_grasps, robust_quality, Uncertainty
 import numpy as np
 import pytest
-from test_core_robust import loop_robust
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.bench_closure import (  # noqa: E402, I100
+    grasp_of,
+    LP_TOLERANCE,
+    random_arrays,
+    thresholds,
+    wrenches_of,
+)
+from bench.exact_lp import exact_margin  # noqa: E402
+from test_core_robust import loop_robust  # noqa: E402
 
 
 def with_friction(grasp, friction):
@@ -89,6 +105,68 @@ def test_near_boundary_grasps_decided_as_evaluate_wrenches():
     # The sets within 1e-6 of the threshold are left to the exact test.
     assert np.count_nonzero(codes == UNDECIDED) > 0
     np.testing.assert_array_equal(closure_decisions(wrenches), expected)
+
+
+def test_bench_grasps_decided_as_evaluate_wrenches():
+    # A small copy of bench.bench_closure: random 3- and 4-finger grasps, and grasps within a
+    # relative 1e-2 ... 1e-9 of their LP threshold on both sides.
+    rng = np.random.default_rng(12)
+    random3, random4 = random_arrays(rng, 60, 3), random_arrays(rng, 60, 4)
+    for arrays in (random3, random4):
+        for index in range(3):
+            own, _ = primitive_wrenches(grasp_of(arrays, index), 8)
+            np.testing.assert_allclose(wrenches_of(arrays)[index], own, atol=1e-14)
+    bases, high = thresholds(rng, 25)
+    offsets = (1e-2, 1e-4, 1e-6, 1e-9)
+    near = {(sign, offset): wrenches_of(bases, high * (1.0 + sign * offset))
+            for offset in offsets for sign in (-1.0, 1.0)}
+    groups = [wrenches_of(random3), wrenches_of(random4), np.concatenate(list(near.values()))]
+    assert sum(len(wrenches) for wrenches in groups) == 320
+    for wrenches in groups:
+        expected = oracle(wrenches)
+        codes = certify_closure(wrenches)
+        assert not np.any((codes == IN_CLOSURE) & ~expected)
+        assert not np.any((codes == NOT_IN_CLOSURE) & expected)
+        np.testing.assert_array_equal(closure_decisions(wrenches), expected)
+    # The grasps a relative 1e-2 away lie on their side of the threshold.
+    assert not np.any(oracle(near[(-1.0, 1e-2)])) and np.all(oracle(near[(1.0, 1e-2)]))
+    # Against the LP solved exactly: the certificates never contradict it, and the simplex's
+    # checked margin is the exact optimum to roundoff.
+    closest = np.concatenate([near[(sign, offset)][:4] for offset in offsets[2:]
+                              for sign in (-1.0, 1.0)])
+    close_codes, close_margins = certified_margins(closest)
+    for w, code, margin in zip(closest, close_codes, close_margins):
+        exact = exact_margin(w / np.max(np.linalg.norm(w, axis=1)))
+        assert code == UNDECIDED or (code == IN_CLOSURE) == (exact > LP_TOLERANCE)
+        if margin > 0.0:
+            assert abs(margin - float(exact)) < 1e-12
+
+
+#: A random 3-finger grasp (bench.bench_closure's generator, seed 0, grasp 16101) on whose
+#: wrenches the compiled simplex meets a basis singular to machine precision.
+SINGULAR_BASIS = PerturbedArrays(
+    np.array([[[-0.48358949404671897, -0.424987085236146, 0.8651247879705377],
+               [-0.4995337412517896, 0.9058013101176574, -0.2852557171696973],
+               [-0.86686119546246, 0.704047482978316, 0.08468508789549832]]]),
+    np.array([[[0.3208999675667817, 0.6701349798596227, -0.6692849315382661],
+               [0.6887608663449764, -0.7192785151576709, -0.09081237043648878],
+               [0.5027139418859624, -0.625851266507609, 0.5963127408032627]]]),
+    np.array([[[0.9471130929385564, -0.2270545037394704, 0.22676649116653977],
+               [0.06280752637582228, -0.065590405204149, 0.9958680200587355],
+               [0.8644528284605686, 0.3639575773968487, -0.34677974165446834]]]),
+    np.array([[0.31649133939731705, 1.1065805094003793, 0.3548676497319354]]))
+
+
+def test_singular_basis_is_left_to_the_exact_test():
+    single = wrenches_of(SINGULAR_BASIS)
+    batch = np.concatenate([single, wrenches_of(random_arrays(np.random.default_rng(4), 5, 3))])
+    expected = oracle(batch)
+    with oracle_path():
+        assert evaluate_wrenches(single[0]).force_closure == expected[0]
+    codes = certify_closure(batch)
+    assert not np.any((codes == IN_CLOSURE) & ~expected)
+    assert not np.any((codes == NOT_IN_CLOSURE) & expected)
+    np.testing.assert_array_equal(closure_decisions(batch), expected)
 
 
 def test_degenerate_and_small_sets():
