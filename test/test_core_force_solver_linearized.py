@@ -1,6 +1,6 @@
 """ForceOptimizer(solver='linearized'): the linearized QP behind the optimizer's interface."""
 
-from grasp_factories import tripod
+from grasp_factories import antipodal_pair, tripod
 from grasp_planner.core import (
     ForceOptimizer,
     InvalidInputError,
@@ -68,3 +68,32 @@ def test_an_inaccurate_answer_under_a_lowered_bound_is_solved_again_with_the_ful
     assert len(bounds) == 2 and bounds[0] < bounds[1], bounds
     assert answer.status is SolveStatus.OPTIMAL and answer.solver == 'clarabel'
     np.testing.assert_allclose(answer.forces, expected.forces, rtol=1e-4, atol=1e-9)
+
+
+@pytest.mark.parametrize('grasp', [tripod(0.5), tripod(1.2),
+                                   antipodal_pair(0.8, model='soft_finger',
+                                                  torsional_friction=0.02)],
+                         ids=['tripod', 'tripod_high_friction', 'soft_pair'])
+def test_the_qp_radius_bounds_every_force_the_cones_and_the_bound_allow(grasp):
+    # An infeasibility certificate is accepted against ||x|| <= radius * bound: the radius must
+    # bound every x the inequalities allow, or a feasible problem could be certified
+    # infeasible. Maximize c . x over those inequalities in random unit directions c.
+    from scipy.optimize import linprog
+
+    optimizer = ForceOptimizer(grasp, 'min_sum_squares', 20.0, solver='linearized')
+    qp = optimizer._backend._qp
+    rows, rhs = qp.inequality.toarray(), qp.inequality_rhs
+    bound = float(np.max(rhs[qp.bound_rows]))
+    rng = np.random.default_rng(1)
+    largest = 0.0
+    for _ in range(60):
+        direction = rng.standard_normal(qp.num_variables)
+        direction /= np.linalg.norm(direction)
+        answer = linprog(-direction, A_ub=rows, b_ub=rhs,
+                         bounds=[(None, None)] * qp.num_variables, method='highs')
+        assert answer.status == 0
+        largest = max(largest, -answer.fun)
+    assert largest <= qp.radius * bound * (1.0 + 1e-9)
+    # And not vacuously: the forces reach half the radius (56 to 65 % here; with 1 - mu in
+    # place of 1 + mu the radius would be exceeded).
+    assert largest > 0.5 * qp.radius * bound

@@ -19,7 +19,8 @@ How it is kept fast enough for a small shared machine:
   executes survives as ``not covered`` without a run.
 - numba kernels (``JIT_MODULES``) are not seen by coverage, and a mutated kernel would need a
   compilation of tens of seconds: their mutants run the module's whole test files with
-  ``NUMBA_DISABLE_JIT=1``, the kernel as plain Python.
+  ``NUMBA_DISABLE_JIT=1``, the kernel as plain Python, with five times the timeout per test
+  and three times that for the whole run.
 
 Results are kept in ``out/mutation/results.json`` keyed by a hash of the mutated source, so an
 interrupted run resumes, and ``--recheck`` runs the survivors again after tests were added.
@@ -58,7 +59,8 @@ MODULES = {
                                       'test/test_core_search.py'),
     'grasp_planner/core/_hull_kernel.py': ('test/test_core_quality_fast.py',),
     'grasp_planner/core/wrench.py': ('test/test_core_contact.py', 'test/test_core_quality.py',
-                                     'test/test_core_forces.py'),
+                                     'test/test_core_forces.py',
+                                     'test/test_core_contact_model_hard_finger.py'),
     'grasp_planner/core/search.py': ('test/test_core_search.py',),
     'grasp_planner/core/search_fast.py': ('test/test_core_search.py',),
     'grasp_planner/core/robust.py': ('test/test_core_robust.py',),
@@ -69,7 +71,7 @@ MODULES = {
     'grasp_planner/planning/bandit.py': ('test/test_bandit.py', 'test/test_bandit_harness.py',
                                          'test/test_node_robust.py'),
     'grasp_planner/ros/node.py': ('test/test_node.py', 'test/test_reliability.py',
-                                  'test/test_planted_bugs.py'),
+                                  'test/test_planted_bugs.py', 'test/test_first_day.py'),
     'msg_adapters': ('test/test_msg_adapters.py', 'test/test_msg_adapters_fuzz.py',
                      'test/test_fuzz_adapters_more.py', 'test/test_point_cloud.py'),
 }
@@ -583,8 +585,13 @@ def run_mutant(site: Site, test_files: tuple[str, ...], snapshot: pathlib.Path, 
     target = snapshot / site.path
     original = target.read_bytes()
     budget = 60.0 + 3.0 * sum(base['durations'].get(t, 1.0) for t in tests)
+    run_limit = budget + 30.0
     if jit:
-        budget = max(300.0, 5.0 * budget)  # the kernel as plain Python is slower
+        # The kernel as plain Python is slower, by a factor the compiled baseline does not
+        # show: each test gets five times the budget, the whole run three times that (a
+        # surviving kernel mutant took 462 s of a 479 s limit on a loaded machine).
+        budget = max(300.0, 5.0 * budget)
+        run_limit = 3.0 * budget
     start = time.monotonic()
     try:
         target.write_bytes(apply(original, site))
@@ -592,7 +599,7 @@ def run_mutant(site: Site, test_files: tuple[str, ...], snapshot: pathlib.Path, 
                                 cwd=snapshot, env=test_environment(
                                     snapshot, jit=not jit),
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                timeout=budget + 30.0, check=False)
+                                timeout=run_limit, check=False)
         # 1: a test failed; 2-4: collection failed (the mutant breaks the import); 5: no
         # test ran, a fault of the runner's selection.
         outcome.status = {0: 'survived', 5: 'error'}.get(result.returncode, 'killed')
