@@ -4,9 +4,10 @@ from dataclasses import dataclass
 import math
 
 from grasp_factories import antipodal_pair, planar_pair, tripod
-from grasp_planner.core import _robust_sample
+from grasp_planner.core import _fast_hull, _robust_sample
 from grasp_planner.core import Contact, ContactModel, Grasp, InvalidInputError
-from grasp_planner.core._perturb import rotation_matrices
+from grasp_planner.core._perturb import (hard_finger_sample_wrenches, perturbed_arrays,
+                                         rotation_matrices, sample_grasp)
 from grasp_planner.core.quality import evaluate_grasp, GraspQuality
 from grasp_planner.core.robust import (
     grasp_seed,
@@ -17,6 +18,7 @@ from grasp_planner.core.robust import (
     wilson_interval,
 )
 from grasp_planner.core.search import rank_grasps
+from grasp_planner.core.wrench import primitive_wrenches
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -171,6 +173,30 @@ def test_shortcuts_give_exactly_evaluate_grasps_answers(monkeypatch):
     np.testing.assert_array_equal(slow.epsilons, fast.epsilons)
 
 
+def test_samples_proved_out_of_closure_near_the_boundary_are_evaluate_grasps_answers(
+        monkeypatch):
+    # Coplanar tripod under strong normal noise: many samples have the origin on a facet of
+    # their hull (t* = 0), which the compiled simplex proves out of closure by a dual bound.
+    grasp = Grasp([Contact(0.05 * np.array([np.cos(a), np.sin(a), 0.0]),
+                           -np.array([np.cos(a), np.sin(a), 0.0]), 0.5, tangent=[0, 0, 1])
+                   for a in 2.0 * np.pi * np.arange(3) / 3.0], torque_scale=20.0)
+    uncertainty = Uncertainty(0.005, 0.35, 0.3, 0.005, 0.1)
+    proved = []
+    certified = _fast_hull.closure_certified
+
+    def counting(unit):
+        answer = certified(unit)
+        proved.append(answer is False)
+        return answer
+
+    monkeypatch.setattr(_fast_hull, 'closure_certified', counting)
+    result = robust_quality(grasp, uncertainty, 300, seed=0)
+    qualities = [evaluate_grasp(g) for g in perturbed_grasps(grasp, uncertainty, 300, seed=0)]
+    assert sum(proved) >= 5, 'the case must reach the proof near the boundary'
+    np.testing.assert_array_equal(result.force_closure, [q.force_closure for q in qualities])
+    np.testing.assert_array_equal(result.epsilons, [q.epsilon for q in qualities])
+
+
 def test_same_seed_same_answer_and_another_seed_another():
     grasp, uncertainty = tripod(0.6), Uncertainty(0.003, 0.2, 0.2)
     first = robust_quality(grasp, uncertainty, 20, seed=7)
@@ -206,6 +232,42 @@ def test_pose_noise_moves_epsilon_but_never_force_closure():
     shifted = robust_quality(grasp, Uncertainty(pose_translation_std=0.02), 20, seed=4)
     assert shifted.p_force_closure == 1.0
     assert np.ptp(shifted.epsilons) > 0.05 * nominal.epsilon
+
+
+@pytest.mark.parametrize('cone_edges', [3, 8, 16])
+def test_batched_sample_wrenches_are_those_of_the_sample_grasps_bit_for_bit(cone_edges):
+    # robust_quality computes a hard-finger grasp's sample wrenches at once and builds a
+    # sample's Grasp only near the boundary; its epsilons must stay evaluate_grasp's exactly.
+    rng = np.random.default_rng(cone_edges)
+    checked = clipped = 0
+    for trial in range(12):
+        contacts = []
+        for _ in range(3 + trial % 3):
+            normal = rng.standard_normal(3)
+            tangent = None if trial % 2 else rng.standard_normal(3)
+            contacts.append(Contact(rng.uniform(-0.05, 0.05, 3), normal,
+                                    rng.uniform(0.05, 1.0), tangent=tangent))
+        grasp = Grasp(contacts, center_of_mass=rng.uniform(-0.01, 0.01, 3),
+                      torque_scale=rng.uniform(5.0, 40.0))
+        uncertainty = Uncertainty(0.003, 0.3, 0.4 if trial % 4 == 0 else 0.05, 0.004, 0.2)
+        draws = perturbed_arrays(grasp, uncertainty, 25, trial)
+        rows = hard_finger_sample_wrenches(grasp, draws, cone_edges)
+        for index in range(25):
+            expected, _ = primitive_wrenches(sample_grasp(grasp, draws, index), cone_edges)
+            assert rows[index] is not None and np.array_equal(rows[index], expected)
+            checked += 1
+            clipped += bool(np.any(draws.friction[index] == 0.0))
+    assert checked == 300 and clipped > 5, 'frictions clipped to 0 (frictionless) included'
+
+
+def test_a_sample_contact_would_refuse_is_left_to_sample_grasp():
+    grasp = tripod(0.5)
+    draws = perturbed_arrays(grasp, Uncertainty(0.001, 0.1), 3, 0)
+    draws.positions[1, 2, 0] = 2.0e4        # beyond MAX_COORDINATE
+    rows = hard_finger_sample_wrenches(grasp, draws, 8)
+    assert rows[0] is not None and rows[1] is None and rows[2] is not None
+    with pytest.raises(InvalidInputError, match='position'):
+        sample_grasp(grasp, draws, 1)
 
 
 def test_degenerate_perturbations_do_not_crash():

@@ -231,17 +231,46 @@ def closure_margin(unit: FloatArray) -> Optional[float]:
     Returns t* (to roundoff) for a set certified in closure with a margin far above the LP
     tolerance, 0.0 for a set whose LP a Farkas vector proves infeasible, None otherwise.
     """
+    certified = _certify(unit)
+    if certified is None:
+        return None
+    in_closure, bound = certified
+    if in_closure:
+        return float(min(bound, 1.0))
+    if bound < 0.0:
+        return 0.0
+    return None
+
+
+def closure_certified(unit: FloatArray) -> Optional[bool]:
+    """
+    Return force closure where the compiled simplex certifies it, else None.
+
+    True for a set certified in closure, False for one certified out of it (a Farkas plane,
+    or a dual bound t* <= 1e-8, far below the LP tolerance 1e-6): the decision
+    evaluate_wrenches makes, without the LP solve it would still run for the margin's value.
+    """
+    certified = _certify(unit)
+    return None if certified is None else certified[0]
+
+
+def _certify(unit: FloatArray) -> Optional[tuple[bool, float]]:
+    """Run the compiled simplex on one set: (in closure, its bound) if certified, else None."""
     _, lp = KERNELS.get()
     if lp is None:
         return None
     points = np.ascontiguousarray(unit, dtype=np.float64)[np.newaxis]
     size = float(points.shape[1])
-    codes, bounds = lp.decide_batch(points, np.array([size]), np.ones(1), _DECISIVE_MARGIN,
-                                    _MAX_ZERO_MARGIN, _MAX_RESIDUAL, _MIN_CERTIFIED_RADIUS)
+    try:
+        codes, bounds = lp.decide_batch(points, np.array([size]), np.ones(1), _DECISIVE_MARGIN,
+                                        _MAX_ZERO_MARGIN, _MAX_RESIDUAL, _MIN_CERTIFIED_RADIUS)
+    except np.linalg.LinAlgError:
+        # A basis singular to machine precision (numba's solve raises): not certified.
+        return None
     if codes[0] == lp.IN_CLOSURE:
-        return float(min(bounds[0], 1.0))
-    if codes[0] == lp.NOT_IN_CLOSURE and bounds[0] < 0.0:
-        return 0.0
+        return True, float(bounds[0])
+    if codes[0] == lp.NOT_IN_CLOSURE:
+        return False, float(bounds[0])
     return None
 
 

@@ -10,11 +10,12 @@ load numba.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Optional, TYPE_CHECKING
 
 from grasp_planner.core._typing import FloatArray
-from grasp_planner.core.contact import Contact, Grasp
-from grasp_planner.core.contact_models import model_of
+from grasp_planner.core.contact import Contact, Grasp, MAX_COORDINATE, ZERO_LENGTH
+from grasp_planner.core.contact_models import ContactModel, model_of
+from grasp_planner.core.contact_models.hard_finger import edge_trig
 import numpy as np
 
 if TYPE_CHECKING:
@@ -119,3 +120,90 @@ def sample_grasp(grasp: Grasp, draws: PerturbedArrays, index: int) -> Grasp:
             nominal.torsional_friction,
             None if draws.tangents is None else draws.tangents[index, i]))
     return Grasp(tuple(contacts), grasp.center_of_mass, grasp.torque_scale)
+
+
+def hard_finger_sample_wrenches(grasp: Grasp, draws: PerturbedArrays,
+                                cone_edges: int) -> list[Optional[FloatArray]]:
+    """
+    Primitive wrenches of every sample of a grasp of 3D hard fingers, without building grasps.
+
+    Entry ``s`` is ``primitive_wrenches(sample_grasp(grasp, draws, s), cone_edges)[0]`` bit
+    for bit: the normal and tangent are normalized and projected as :class:`Contact` does it,
+    with the same calls on each contact's vectors (the norms and dot products are reductions,
+    whose rounding may depend on how they are batched), and the edges and torques are the
+    elementwise products and sums of ``primitive_wrenches`` (which do not), for all samples at
+    once; a contact whose friction was clipped to 0 is frictionless in the sample, one wrench
+    (its normal). Entry ``s`` is None where :class:`Contact` would refuse the sample (a
+    vector out of range): the caller builds it with ``sample_grasp``, which raises as before.
+
+    Parameters
+    ----------
+    grasp : Grasp
+        The nominal grasp; every contact a 3D hard finger.
+    draws : PerturbedArrays
+        Its draws (:func:`perturbed_arrays`).
+    cone_edges : int
+        m, validated.
+
+    Returns
+    -------
+    list of (N_s, 6) float or None, one per sample
+
+    """
+    assert grasp.dim == 3 and draws.tangents is not None
+    assert all(c.model is ContactModel.HARD_FINGER for c in grasp.contacts)
+    assert grasp.center_of_mass is not None
+    count, k = draws.friction.shape
+    positions = draws.positions
+    ready = (np.all(np.isfinite(positions), axis=(1, 2))
+             & np.all(np.abs(positions) <= MAX_COORDINATE, axis=(1, 2))
+             & np.all(np.isfinite(draws.normals), axis=(1, 2))
+             & np.all(np.isfinite(draws.tangents), axis=(1, 2))
+             & np.all(np.isfinite(draws.friction), axis=1))
+    normals = np.zeros((count, k, 3))
+    tangents = np.zeros((count, k, 3))
+    for s in np.flatnonzero(ready):
+        for i in range(k):
+            normal = np.array(draws.normals[s, i])
+            length = float(np.linalg.norm(normal))
+            given = np.array(draws.tangents[s, i])
+            if length < ZERO_LENGTH:
+                ready[s] = False
+                break
+            normal /= length
+            projected = given - float(given @ normal) * normal
+            norm = float(np.linalg.norm(projected))
+            if norm < 1e-9 * max(1.0, float(np.linalg.norm(given))):
+                ready[s] = False
+                break
+            normals[s, i] = normal
+            tangents[s, i] = projected / norm
+    lever = positions - np.asarray(grasp.center_of_mass, dtype=np.float64)
+    scale = grasp.torque_scale
+    cos, sin = edge_trig(cone_edges)
+    t1 = tangents[:, :, np.newaxis, :]
+    t2 = np.cross(normals, tangents)[:, :, np.newaxis, :]
+    mu = draws.friction[:, :, np.newaxis, np.newaxis]
+    blocks = _wrench_rows(normals[:, :, np.newaxis, :] + mu * (cos * t1 + sin * t2),
+                          lever[:, :, np.newaxis, :], scale)          # (S, k, m, 6)
+    clipped = draws.friction == 0.0
+    rows: list[Optional[FloatArray]] = [None] * count
+    whole = blocks.reshape(count, -1, 6)
+    for s in np.flatnonzero(ready):
+        if not clipped[s].any():
+            rows[s] = whole[s]
+            continue
+        # The frictionless contact's one wrench: its normal, with the same torque products.
+        rows[s] = np.concatenate([
+            _wrench_rows(normals[s, i][np.newaxis, :], lever[s, i][np.newaxis, :], scale)
+            if clipped[s, i] else blocks[s, i] for i in range(k)])
+    return rows
+
+
+def _wrench_rows(forces: FloatArray, lever: FloatArray, scale: float) -> FloatArray:
+    """Stack forces and their scaled torques lever x force, written out as wrench.py does."""
+    x, y, z = lever[..., 0], lever[..., 1], lever[..., 2]
+    torques = scale * np.stack([y * forces[..., 2] - z * forces[..., 1],
+                                z * forces[..., 0] - x * forces[..., 2],
+                                x * forces[..., 1] - y * forces[..., 0]], axis=-1)
+    return np.concatenate([forces, torques], axis=-1)

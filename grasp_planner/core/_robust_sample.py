@@ -10,10 +10,12 @@ separating direction or the hull's nearest facet makes the answer certain (docs/
 
 from __future__ import annotations
 
+from typing import Callable
+
 from grasp_planner.core import _fast_hull
 from grasp_planner.core._typing import FloatArray
 from grasp_planner.core.contact import Grasp
-from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_grasp
+from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_grasp, GraspQuality
 from grasp_planner.core.wrench import primitive_wrenches
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -69,11 +71,38 @@ def sample_quality(sample: Grasp, cone_edges: int,
       evaluate_grasp) has its nearest facet at distance ``e``; for ``e > DECISIVE_MARGIN``
       the LP margin is at least ``e / (1 + e)``, far above its tolerance, so closure holds
       with epsilon ``e R``, the very number evaluate_grasp returns; for
-      ``e < -DECISIVE_MARGIN`` that facet separates: not in closure.
+      ``e < -DECISIVE_MARGIN`` that facet separates: not in closure;
+    - near the boundary, a set the compiled closure simplex proves out of closure (a Farkas
+      plane, or a dual bound t* <= 1e-8 far below the LP tolerance) is not in closure, as
+      evaluate_grasp decides it, without the HiGHS solve evaluate_grasp would still run for
+      the margin's value (the common case near the boundary: the origin on a facet, t* = 0).
 
-    Anything else (near the boundary) is evaluated by :func:`evaluate_grasp` itself.
+    Anything else is evaluated by :func:`evaluate_grasp` itself.
     """
     wrenches, _ = primitive_wrenches(sample, cone_edges)
+    return wrench_quality(wrenches, directions, lambda: evaluate_grasp(sample, cone_edges))
+
+
+def wrench_quality(wrenches: FloatArray, directions: FloatArray,
+                   exact: Callable[[], GraspQuality]) -> tuple[bool, float]:
+    """
+    Force closure and epsilon of a grasp from its primitive wrenches, as :func:`sample_quality`.
+
+    Parameters
+    ----------
+    wrenches : (N, n) float
+        ``primitive_wrenches`` of the grasp.
+    directions : (n, C) float
+        :func:`candidate_directions` of the nominal grasp.
+    exact : callable
+        ``evaluate_grasp`` of the grasp, called only near the boundary.
+
+    Returns
+    -------
+    (bool, float)
+        Force closure and epsilon.
+
+    """
     count, dim = wrenches.shape
     scale = float(np.max(np.linalg.norm(wrenches, axis=1)))
     if scale == 0.0 or count < dim + 1:
@@ -105,5 +134,9 @@ def sample_quality(sample: Grasp, cone_edges: int,
         return True, nearest * scale
     if nearest < -DECISIVE_MARGIN:
         return False, 0.0
-    quality = evaluate_grasp(sample, cone_edges)
+    if _fast_hull.closure_certified(unit) is False:
+        # Proved out of closure: evaluate_grasp's decision, without its LP solve for the
+        # margin's value (epsilon is 0 out of closure).
+        return False, 0.0
+    quality = exact()
     return bool(quality.force_closure), float(quality.epsilon)

@@ -263,13 +263,9 @@ def _evaluate(points: FloatArray, tolerances: QualityTolerances,
     affine_rank = int(np.count_nonzero(np.linalg.svd(centred, compute_uv=False) > cutoff))
     margin = 0.0
     if count >= dim + 1 and rank == dim:
-        fast_margin = None
-        if compiled:
-            try:
-                fast_margin = _fast_hull.closure_margin(unit)
-            except np.linalg.LinAlgError:
-                # The compiled simplex met a basis singular to machine precision: HiGHS.
-                fast_margin = None
+        # None where the compiled simplex certifies nothing (a basis singular to machine
+        # precision included): HiGHS.
+        fast_margin = _fast_hull.closure_margin(unit) if compiled else None
         margin = _closure_margin(unit) if fast_margin is None else fast_margin
     if affine_rank < dim:
         return GraspQuality(False, 0.0, 0.0, zeros, margin, rank, count, 0, scale)

@@ -41,18 +41,21 @@ change epsilon (translation only) but never P(force closure). docs/robust.md dis
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+import functools
 import math
 from typing import Callable, Iterator, Literal, Optional, Sequence, TYPE_CHECKING
 
 from grasp_planner.core._checks import check_number
-from grasp_planner.core._perturb import perturbed_arrays, sample_grasp
-from grasp_planner.core._robust_sample import candidate_directions, sample_quality
+from grasp_planner.core._perturb import (hard_finger_sample_wrenches, perturbed_arrays,
+                                         PerturbedArrays, sample_grasp)
+from grasp_planner.core._robust_sample import candidate_directions, wrench_quality
 from grasp_planner.core._typing import BoolArray, FloatArray
 from grasp_planner.core.contact import Grasp
+from grasp_planner.core.contact_models import ContactModel
 from grasp_planner.core.errors import InvalidInputError, SearchCancelled, SolverError
 from grasp_planner.core.ordering import grasp_keys, ranked_order
-from grasp_planner.core.quality import GraspQuality
-from grasp_planner.core.wrench import check_cone_edges
+from grasp_planner.core.quality import evaluate_grasp, GraspQuality
+from grasp_planner.core.wrench import check_cone_edges, primitive_wrenches
 import numpy as np
 
 if TYPE_CHECKING:
@@ -309,18 +312,37 @@ def robust_quality(grasp: Grasp, uncertainty: Uncertainty, samples: int = 100, s
         arrays = perturbed_arrays(grasp, uncertainty, count, _check_seed(seed))
         closure, failures, _ = closure_samples(grasp, arrays, edges)
         return summarize(closure, np.zeros(closure.shape[0]), failures, with_epsilon=False)
-    draws = _iter_perturbed_grasps(grasp, uncertainty, count, _check_seed(seed))
+    arrays = perturbed_arrays(grasp, uncertainty, count, _check_seed(seed))
     directions = candidate_directions(grasp, edges)
+    # A grasp of 3D hard fingers has every sample's wrenches computed at once, bit for bit
+    # those of the sample's grasp, which is then built only for evaluate_grasp near the
+    # boundary; other grasps, and samples the batch leaves out, are built one by one.
+    batched = grasp.dim == 3 and all(c.model is ContactModel.HARD_FINGER
+                                     for c in grasp.contacts)
+    rows = (hard_finger_sample_wrenches(grasp, arrays, edges) if batched
+            else [None] * count)
     closure = np.zeros(count, dtype=bool)
     epsilons = np.zeros(count)
     failures = 0
-    for index, sample in enumerate(draws):
+    for index in range(count):
         _check_stop(should_stop)
+        sample_wrenches = rows[index]
+        if sample_wrenches is not None:
+            exact = functools.partial(_evaluate_sample, grasp, arrays, index, edges)
+        else:
+            sample = sample_grasp(grasp, arrays, index)
+            exact = functools.partial(evaluate_grasp, sample, edges)
+            sample_wrenches = primitive_wrenches(sample, edges)[0]
         try:
-            closure[index], epsilons[index] = sample_quality(sample, edges, directions)
+            closure[index], epsilons[index] = wrench_quality(sample_wrenches, directions, exact)
         except SolverError:
             failures += 1
     return summarize(closure, epsilons, failures)
+
+
+def _evaluate_sample(grasp: Grasp, arrays: PerturbedArrays, index: int,
+                     cone_edges: int) -> GraspQuality:
+    return evaluate_grasp(sample_grasp(grasp, arrays, index), cone_edges)
 
 
 def _check_stop(should_stop: Optional[Callable[[], bool]]) -> None:
