@@ -120,6 +120,18 @@ def test_cross_polytopes_with_all_facets_tied(dim, size):
     assert quality.volume == pytest.approx((2 * size) ** dim / math.factorial(dim), rel=1e-12)
 
 
+@pytest.mark.parametrize('dim', [3, 6])
+def test_a_simplex_has_the_fewest_facets_and_is_served(dim):
+    # n + 1 wrenches around the origin: a hull of exactly n + 1 facets, the least a full-
+    # dimensional hull can have, is a valid answer of the compiled hull, not a fallback.
+    rng = np.random.default_rng(dim)
+    vertices = rng.standard_normal((dim, dim))
+    wrenches = np.vstack([vertices, -vertices.sum(axis=0)])   # the centroid is the origin
+    fast = assert_same(wrenches)
+    assert served(wrenches)
+    assert fast.force_closure and fast.num_facets == dim + 1
+
+
 def test_symmetric_tripod_is_served_by_the_compiled_hull():
     # Cone edges of a symmetric tripod: many coplanar and tied facets, the joggle's case.
     for edges in (4, 8, 16):
