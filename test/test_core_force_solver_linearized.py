@@ -72,8 +72,11 @@ def test_an_inaccurate_answer_under_a_lowered_bound_is_solved_again_with_the_ful
 
 @pytest.mark.parametrize('grasp', [tripod(0.5), tripod(1.2),
                                    antipodal_pair(0.8, model='soft_finger',
-                                                  torsional_friction=0.02)],
-                         ids=['tripod', 'tripod_high_friction', 'soft_pair'])
+                                                  torsional_friction=0.02),
+                                   antipodal_pair(0.1, model='soft_finger',
+                                                  torsional_friction=1.0)],
+                         ids=['tripod', 'tripod_high_friction', 'soft_pair',
+                              'soft_pair_large_torsion'])
 def test_the_qp_radius_bounds_every_force_the_cones_and_the_bound_allow(grasp):
     # An infeasibility certificate is accepted against ||x|| <= radius * bound: the radius must
     # bound every x the inequalities allow, or a feasible problem could be certified
@@ -94,6 +97,6 @@ def test_the_qp_radius_bounds_every_force_the_cones_and_the_bound_allow(grasp):
         assert answer.status == 0
         largest = max(largest, -answer.fun)
     assert largest <= qp.radius * bound * (1.0 + 1e-9)
-    # And not vacuously: the forces reach half the radius (56 to 65 % here; with 1 - mu in
-    # place of 1 + mu the radius would be exceeded).
+    # And not vacuously: the forces reach half the radius (56 to 65 % here; with 1 - mu or
+    # - gamma in place of + mu or + gamma the radius would be exceeded).
     assert largest > 0.5 * qp.radius * bound
