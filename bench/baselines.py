@@ -14,7 +14,8 @@ from __future__ import annotations
 import itertools
 from typing import Optional, Sequence
 
-from grasp_planner.core import Contact, contact_primitive_wrenches
+from grasp_planner.core import Contact, contact_primitive_wrenches, Grasp
+from grasp_planner.core.robust import perturbed_grasps, Uncertainty
 import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
@@ -111,3 +112,32 @@ def exhaustive_epsilon_ranking(candidates: Sequence[Contact], fingers: int,
             ranked.append((epsilon, indices))
     ranked.sort(key=lambda item: (-item[0], item[1]))
     return ranked[:max_grasps]
+
+
+def robust_quality_per_sample(grasp: Grasp, uncertainty: Uncertainty, samples: int, seed: int = 0,
+                              cone_edges: int = 8) -> tuple[list[bool], list[float]]:
+    """
+    Return each sample's closure and epsilon as ``robust_quality`` computed them before issue 18.
+
+    One :class:`Grasp` per sample (``perturbed_grasps``), its primitive wrenches, the
+    shortcuts of ``sample_quality`` and qhull with HiGHS near the boundary: run it inside
+    ``grasp_planner.core._fast_hull.oracle_path()`` to switch the compiled hull and closure LP
+    off, as they did not exist then.
+
+    Parameters
+    ----------
+    grasp, uncertainty, samples, seed, cone_edges
+        As for ``robust_quality``.
+
+    Returns
+    -------
+    (list of bool, list of float)
+        Force closure and epsilon per sample, in draw order.
+
+    """
+    from grasp_planner.core._robust_sample import candidate_directions, sample_quality
+
+    directions = candidate_directions(grasp, cone_edges)
+    answers = [sample_quality(sample, cone_edges, directions)
+               for sample in perturbed_grasps(grasp, uncertainty, samples, seed)]
+    return [closure for closure, _ in answers], [epsilon for _, epsilon in answers]

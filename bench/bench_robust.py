@@ -15,7 +15,7 @@ import statistics
 import time
 from typing import Callable
 
-from bench.baselines import closure_lp
+from bench.baselines import closure_lp, robust_quality_per_sample
 from grasp_planner.core import Contact, evaluate_grasp, Grasp, primitive_wrenches
 from grasp_planner.core._fast_hull import KERNELS, oracle_path
 from grasp_planner.core.robust import perturbed_grasps, robust_quality, Uncertainty
@@ -114,14 +114,20 @@ def run(quick: bool = False) -> str:
         'Command: `.venv/bin/python -m bench.bench_robust` (or `make bench`).',
         '',
         'The "qhull path" is the same `robust_quality` with the compiled hull and closure LP '
-        'switched off (`grasp_planner.core._fast_hull.oracle_path`: qhull and HiGHS, as before '
-        'issue 18); issue 18 target 3b asks for a ratio of at least 4. "Same" compares the '
-        'two: identical closure per sample, epsilons within 1e-9 relative.',
+        'switched off (`grasp_planner.core._fast_hull.oracle_path`: qhull and HiGHS). "Before '
+        'issue 18" is `robust_quality` as it was then, run here on the qhull path: a `Grasp` '
+        'per sample, its primitive wrenches, the same shortcuts '
+        '(`bench.baselines.robust_quality_per_sample`); the batched wrenches of today speed '
+        'the qhull path up too, so only this column is the state issue 18 started from, and '
+        'its target 3b asks for a ratio of at least 4 against it. "Same" compares the three: '
+        'identical closure per sample, epsilons within 1e-9 relative.',
         '',
         '| grasp and noise | P(force closure) | robust_quality [samples/s] | '
-        'plain loop [samples/s] | draw [samples/s] | qhull path [samples/s] | ratio | same |',
-        '|---|---|---|---|---|---|---|---|',
+        'plain loop [samples/s] | draw [samples/s] | qhull path [samples/s] | ratio | '
+        'before issue 18 [samples/s] | ratio | same |',
+        '|---|---|---|---|---|---|---|---|---|---|',
     ]
+    ratios = []
     for name, grasp, uncertainty in CASES:
         result = robust_quality(grasp, uncertainty, samples, seed=0)
         fast = median_seconds(lambda: robust_quality(grasp, uncertainty, samples, 0), repeats)
@@ -134,11 +140,21 @@ def run(quick: bool = False) -> str:
             before = robust_quality(grasp, uncertainty, samples, seed=0)
             old = median_seconds(lambda: robust_quality(grasp, uncertainty, samples, 0),
                                  repeats)
+            closure, epsilons = robust_quality_per_sample(grasp, uncertainty, samples, 0)
+            start = median_seconds(
+                lambda: robust_quality_per_sample(grasp, uncertainty, samples, 0), repeats)
         same = (np.array_equal(before.force_closure, result.force_closure)
-                and np.allclose(result.epsilons, before.epsilons, rtol=1e-9, atol=0.0))
+                and np.array_equal(closure, result.force_closure)
+                and np.allclose(result.epsilons, before.epsilons, rtol=1e-9, atol=0.0)
+                and np.allclose(result.epsilons, epsilons, rtol=1e-9, atol=0.0))
+        ratios.append((name, start / fast))
         lines.append(f'| {name} | {result.p_force_closure:.2f} | {samples / fast:.0f} | '
                      f'{samples / loop:.0f} | {samples / draw:.0f} | {samples / old:.0f} | '
-                     f'{old / fast:.1f} | {"yes" if same else "**no**"} |')
+                     f'{old / fast:.1f} | {samples / start:.0f} | {start / fast:.1f} | '
+                     f'{"yes" if same else "**no**"} |')
+    short = [f'{name} {ratio:.1f}' for name, ratio in ratios if ratio < 4.0]
+    lines += ['', 'Issue 18, target 3b (default robust_quality at least 4x before issue 18): '
+              + (f"**not met** ({', '.join(short)})" if short else '**met**') + '.']
     lines.append('')
     lines += closure_only_section(quick)
     return '\n'.join(lines)
