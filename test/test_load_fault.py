@@ -144,7 +144,10 @@ class Peer:
         Wait until a node answers ~/status.
 
         Discovery may still list a killed node's service and subscriptions for a while, so
-        only an answer proves the new process is up.
+        only an answer proves the new process is up. A client once matched with a killed
+        server may never get an answer from its restarted successor (Fast DDS; reported as
+        ros2/ros2#502, a fresh-clone run here waited 30 s in vain), so an unanswered call
+        replaces the client with a new one.
         """
         deadline = time.monotonic() + START_TIMEOUT
         while time.monotonic() < deadline:
@@ -152,6 +155,9 @@ class Peer:
                 reply, _ = self.call(self.status, Trigger.Request(), timeout=1.0)
                 if reply is not None:
                     break
+                # The old client is left to the node (destroyed with it), not destroyed while
+                # the executor may be waiting on it.
+                self.status = self.node.create_client(Trigger, self.status.srv_name)
         else:
             raise AssertionError('the node never answered ~/status')
         assert wait_until(lambda: self.pose_pub.get_subscription_count() > 0
