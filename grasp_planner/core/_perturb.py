@@ -15,7 +15,7 @@ from typing import Optional, TYPE_CHECKING
 from grasp_planner.core._typing import FloatArray
 from grasp_planner.core.contact import Contact, Grasp, MAX_COORDINATE, ZERO_LENGTH
 from grasp_planner.core.contact_models import ContactModel, model_of
-from grasp_planner.core.contact_models.hard_finger import edge_trig
+from grasp_planner.core.wrench import hard_finger_edges, scaled_torques
 import numpy as np
 
 if TYPE_CHECKING:
@@ -180,12 +180,10 @@ def hard_finger_sample_wrenches(grasp: Grasp, draws: PerturbedArrays,
             tangents[s, i] = projected / norm
     lever = positions - np.asarray(grasp.center_of_mass, dtype=np.float64)
     scale = grasp.torque_scale
-    cos, sin = edge_trig(cone_edges)
-    t1 = tangents[:, :, np.newaxis, :]
-    t2 = np.cross(normals, tangents)[:, :, np.newaxis, :]
-    mu = draws.friction[:, :, np.newaxis, np.newaxis]
-    blocks = _wrench_rows(normals[:, :, np.newaxis, :] + mu * (cos * t1 + sin * t2),
-                          lever[:, :, np.newaxis, :], scale)          # (S, k, m, 6)
+    forces = hard_finger_edges(normals, tangents, np.cross(normals, tangents), draws.friction,
+                               cone_edges)                              # (S, k, m, 3)
+    blocks = np.concatenate(
+        [forces, scaled_torques(lever[:, :, np.newaxis, :], forces, scale)], axis=-1)
     clipped = draws.friction == 0.0
     rows: list[Optional[FloatArray]] = [None] * count
     whole = blocks.reshape(count, -1, 6)
@@ -195,15 +193,6 @@ def hard_finger_sample_wrenches(grasp: Grasp, draws: PerturbedArrays,
             continue
         # The frictionless contact's one wrench: its normal, with the same torque products.
         rows[s] = np.concatenate([
-            _wrench_rows(normals[s, i][np.newaxis, :], lever[s, i][np.newaxis, :], scale)
-            if clipped[s, i] else blocks[s, i] for i in range(k)])
+            np.concatenate([normals[s, i], scaled_torques(lever[s, i], normals[s, i], scale)])
+            [np.newaxis, :] if clipped[s, i] else blocks[s, i] for i in range(k)])
     return rows
-
-
-def _wrench_rows(forces: FloatArray, lever: FloatArray, scale: float) -> FloatArray:
-    """Stack forces and their scaled torques lever x force, written out as wrench.py does."""
-    x, y, z = lever[..., 0], lever[..., 1], lever[..., 2]
-    torques = scale * np.stack([y * forces[..., 2] - z * forces[..., 1],
-                                z * forces[..., 0] - x * forces[..., 2],
-                                x * forces[..., 1] - y * forces[..., 0]], axis=-1)
-    return np.concatenate([forces, torques], axis=-1)

@@ -70,13 +70,38 @@ def contact_primitive_wrenches(contact: Contact, center_of_mass: FloatArray,
     if contact.dim == 2:
         torques = torque_scale * cross2(lever[np.newaxis, :], forces)
     else:
-        # lever x forces, written out as np.cross computes it (the same products and
-        # differences, bit for bit) without its axis handling, which costs more here.
-        x, y, z = lever
-        torques = torque_scale * np.stack([y * forces[:, 2] - z * forces[:, 1],
-                                           z * forces[:, 0] - x * forces[:, 2],
-                                           x * forces[:, 1] - y * forces[:, 0]], axis=1)
+        torques = scaled_torques(lever, forces, torque_scale)
     return model_of(contact).primitive_wrenches(contact, forces, torques, torque_scale)
+
+
+def scaled_torques(lever: FloatArray, forces: FloatArray, scale: float) -> FloatArray:
+    """
+    Return ``scale * (lever x forces)`` in 3D; ``lever`` (..., 3) broadcasts over the forces.
+
+    Written out as ``np.cross`` computes it (the same products and differences, so the same
+    bits for any batch shape) without its axis handling, which costs more than the arithmetic
+    for a few edges.
+    """
+    x, y, z = lever[..., 0], lever[..., 1], lever[..., 2]
+    return scale * np.stack([y * forces[..., 2] - z * forces[..., 1],
+                             z * forces[..., 0] - x * forces[..., 2],
+                             x * forces[..., 1] - y * forces[..., 0]], axis=-1)
+
+
+def hard_finger_edges(normals: FloatArray, first_tangents: FloatArray,
+                      second_tangents: FloatArray, friction: FloatArray,
+                      cone_edges: int) -> FloatArray:
+    """
+    Return the edges ``n + mu (cos theta_j t1 + sin theta_j t2)`` of 3D hard-finger cones.
+
+    ``normals``, ``first_tangents``, ``second_tangents`` (..., 3) and ``friction`` (...) per
+    contact, any batch shape; the result is (..., m, 3), the hard finger's ``edge_forces``
+    contact by contact bit for bit (elementwise arithmetic in the same order).
+    """
+    cos, sin = edge_trig(cone_edges)
+    return (normals[..., np.newaxis, :] + friction[..., np.newaxis, np.newaxis]
+            * (cos * first_tangents[..., np.newaxis, :]
+               + sin * second_tangents[..., np.newaxis, :]))
 
 
 def primitive_wrenches(grasp: Grasp, cone_edges: int = 8,
@@ -120,18 +145,14 @@ def _hard_finger_wrenches(grasp: Grasp, cone_edges: int,
     """
     contacts = grasp.contacts
     assert grasp.center_of_mass is not None
-    normals = np.array([c.normal for c in contacts])[:, np.newaxis, :]
-    t1 = np.array([c.rotation[:, 0] for c in contacts])[:, np.newaxis, :]
-    t2 = np.array([c.rotation[:, 1] for c in contacts])[:, np.newaxis, :]
-    mu = np.array([c.friction for c in contacts], dtype=np.float64)[:, np.newaxis, np.newaxis]
-    cos, sin = edge_trig(cone_edges)
-    forces = normals + mu * (cos * t1 + sin * t2)
+    forces = hard_finger_edges(np.array([c.normal for c in contacts]),
+                               np.array([c.rotation[:, 0] for c in contacts]),
+                               np.array([c.rotation[:, 1] for c in contacts]),
+                               np.array([c.friction for c in contacts], dtype=np.float64),
+                               cone_edges)
     lever = (np.array([c.position for c in contacts])
              - np.asarray(grasp.center_of_mass, dtype=np.float64))
-    x, y, z = lever[:, 0, np.newaxis], lever[:, 1, np.newaxis], lever[:, 2, np.newaxis]
-    torques = scale * np.stack([y * forces[..., 2] - z * forces[..., 1],
-                                z * forces[..., 0] - x * forces[..., 2],
-                                x * forces[..., 1] - y * forces[..., 0]], axis=-1)
+    torques = scaled_torques(lever[:, np.newaxis, :], forces, scale)
     wrenches = np.concatenate([forces, torques], axis=-1).reshape(-1, 6)
     return wrenches, np.repeat(np.arange(len(contacts)), cone_edges)
 
