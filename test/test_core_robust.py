@@ -260,6 +260,27 @@ def test_batched_sample_wrenches_are_those_of_the_sample_grasps_bit_for_bit(cone
     assert checked == 300 and clipped > 5, 'frictions clipped to 0 (frictionless) included'
 
 
+def test_batched_planar_sample_wrenches_are_those_of_the_sample_grasps_bit_for_bit():
+    # The planar hard-finger batch (two exact edges n +- mu rot90(n), the torque a planar
+    # cross product) must equal the sample grasps' wrenches as exactly as the 3D one.
+    rng = np.random.default_rng(5)
+    checked = clipped = 0
+    for trial in range(12):
+        contacts = [Contact(rng.uniform(-0.05, 0.05, 2), rng.standard_normal(2),
+                            rng.uniform(0.05, 1.0)) for _ in range(2 + trial % 3)]
+        grasp = Grasp(contacts, center_of_mass=rng.uniform(-0.01, 0.01, 2),
+                      torque_scale=rng.uniform(5.0, 40.0))
+        uncertainty = Uncertainty(0.003, 0.3, 0.4 if trial % 4 == 0 else 0.05, 0.004, 0.2)
+        draws = perturbed_arrays(grasp, uncertainty, 25, trial)
+        rows = hard_finger_sample_wrenches(grasp, draws, 8)
+        for index in range(25):
+            expected, _ = primitive_wrenches(sample_grasp(grasp, draws, index), 8)
+            assert rows[index] is not None and np.array_equal(rows[index], expected)
+            checked += 1
+            clipped += bool(np.any(draws.friction[index] == 0.0))
+    assert checked == 300 and clipped > 5, 'frictions clipped to 0 (frictionless) included'
+
+
 def test_a_sample_contact_would_refuse_is_left_to_sample_grasp():
     grasp = tripod(0.5)
     draws = perturbed_arrays(grasp, Uncertainty(0.001, 0.1), 3, 0)

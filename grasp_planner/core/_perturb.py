@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional, TYPE_CHECKING
 
-from grasp_planner.core._typing import FloatArray
-from grasp_planner.core.contact import Contact, Grasp, MAX_COORDINATE, ZERO_LENGTH
+from grasp_planner.core._typing import BoolArray, FloatArray
+from grasp_planner.core.contact import Contact, Grasp, MAX_COORDINATE, rot90, ZERO_LENGTH
 from grasp_planner.core.contact_models import ContactModel, model_of
-from grasp_planner.core.wrench import hard_finger_edges, scaled_torques
+from grasp_planner.core.wrench import cross2, hard_finger_edges, scaled_torques
 import numpy as np
 
 if TYPE_CHECKING:
@@ -125,74 +125,110 @@ def sample_grasp(grasp: Grasp, draws: PerturbedArrays, index: int) -> Grasp:
 def hard_finger_sample_wrenches(grasp: Grasp, draws: PerturbedArrays,
                                 cone_edges: int) -> list[Optional[FloatArray]]:
     """
-    Primitive wrenches of every sample of a grasp of 3D hard fingers, without building grasps.
+    Primitive wrenches of every sample of a grasp of hard fingers, without building grasps.
 
     Entry ``s`` is ``primitive_wrenches(sample_grasp(grasp, draws, s), cone_edges)[0]`` bit
-    for bit: the normal and tangent are normalized and projected as :class:`Contact` does it,
-    with the same calls on each contact's vectors (the norms and dot products are reductions,
-    whose rounding may depend on how they are batched), and the edges and torques are the
-    elementwise products and sums of ``primitive_wrenches`` (which do not), for all samples at
-    once; a contact whose friction was clipped to 0 is frictionless in the sample, one wrench
-    (its normal). Entry ``s`` is None where :class:`Contact` would refuse the sample (a
-    vector out of range): the caller builds it with ``sample_grasp``, which raises as before.
+    for bit: the normal (and in 3D the tangent) is normalized and projected as
+    :class:`Contact` does it, with the same calls on each contact's vectors (the norms and dot
+    products are reductions, whose rounding may depend on how they are batched), and the edges
+    and torques are the elementwise products and sums of ``primitive_wrenches`` (which do
+    not), for all samples at once; a contact whose friction was clipped to 0 is frictionless in
+    the sample, one wrench (its normal). Entry ``s`` is None where :class:`Contact` would
+    refuse the sample (a vector out of range): the caller builds it with ``sample_grasp``,
+    which raises as before.
 
     Parameters
     ----------
     grasp : Grasp
-        The nominal grasp; every contact a 3D hard finger.
+        The nominal grasp; every contact a hard finger (3D or planar).
     draws : PerturbedArrays
         Its draws (:func:`perturbed_arrays`).
     cone_edges : int
-        m, validated.
+        m, validated (planar cones have their two exact edges).
 
     Returns
     -------
-    list of (N_s, 6) float or None, one per sample
+    list of (N_s, n) float or None, one per sample
 
     """
-    assert grasp.dim == 3 and draws.tangents is not None
     assert all(c.model is ContactModel.HARD_FINGER for c in grasp.contacts)
     assert grasp.center_of_mass is not None
-    count, k = draws.friction.shape
+    planar = grasp.dim == 2
+    assert planar or draws.tangents is not None
     positions = draws.positions
     ready = (np.all(np.isfinite(positions), axis=(1, 2))
              & np.all(np.abs(positions) <= MAX_COORDINATE, axis=(1, 2))
              & np.all(np.isfinite(draws.normals), axis=(1, 2))
-             & np.all(np.isfinite(draws.tangents), axis=(1, 2))
              & np.all(np.isfinite(draws.friction), axis=1))
-    normals = np.zeros((count, k, 3))
-    tangents = np.zeros((count, k, 3))
-    for s in np.flatnonzero(ready):
-        for i in range(k):
-            normal = np.array(draws.normals[s, i])
-            length = float(np.linalg.norm(normal))
-            given = np.array(draws.tangents[s, i])
-            if length < ZERO_LENGTH:
-                ready[s] = False
-                break
-            normal /= length
-            projected = given - float(given @ normal) * normal
-            norm = float(np.linalg.norm(projected))
-            if norm < 1e-9 * max(1.0, float(np.linalg.norm(given))):
-                ready[s] = False
-                break
-            normals[s, i] = normal
-            tangents[s, i] = projected / norm
+    if not planar:
+        assert draws.tangents is not None
+        ready &= np.all(np.isfinite(draws.tangents), axis=(1, 2))
+    normals, tangents = _contact_frames(draws, ready)
     lever = positions - np.asarray(grasp.center_of_mass, dtype=np.float64)
     scale = grasp.torque_scale
-    forces = hard_finger_edges(normals, tangents, np.cross(normals, tangents), draws.friction,
-                               cone_edges)                              # (S, k, m, 3)
+    if planar:
+        mu = draws.friction[..., np.newaxis]
+        forces = np.stack([normals + mu * tangents, normals - mu * tangents],
+                          axis=-2)                                      # (S, k, 2, 2)
+    else:
+        forces = hard_finger_edges(normals, tangents, np.cross(normals, tangents),
+                                   draws.friction, cone_edges)          # (S, k, m, 3)
     blocks = np.concatenate(
-        [forces, scaled_torques(lever[:, :, np.newaxis, :], forces, scale)], axis=-1)
+        [forces, _torques(lever[:, :, np.newaxis, :], forces, scale)], axis=-1)
     clipped = draws.friction == 0.0
+    count, k = draws.friction.shape
     rows: list[Optional[FloatArray]] = [None] * count
-    whole = blocks.reshape(count, -1, 6)
+    whole = blocks.reshape(count, -1, blocks.shape[-1])
     for s in np.flatnonzero(ready):
         if not clipped[s].any():
             rows[s] = whole[s]
             continue
         # The frictionless contact's one wrench: its normal, with the same torque products.
         rows[s] = np.concatenate([
-            np.concatenate([normals[s, i], scaled_torques(lever[s, i], normals[s, i], scale)])
+            np.concatenate([normals[s, i], _torques(lever[s, i], normals[s, i], scale)])
             [np.newaxis, :] if clipped[s, i] else blocks[s, i] for i in range(k)])
     return rows
+
+
+def _contact_frames(draws: PerturbedArrays, ready: BoolArray) -> tuple[FloatArray, FloatArray]:
+    """
+    Return unit normals and first tangents of the ready samples' contacts, as Contact has them.
+
+    Planar: the tangent is the normal turned by +90 degrees. A sample Contact would refuse
+    (a zero normal, a tangent along the normal) is marked not ready in ``ready``.
+    """
+    count, k, dim = draws.normals.shape
+    normals = np.zeros((count, k, dim))
+    tangents = np.zeros((count, k, dim))
+    for s in np.flatnonzero(ready):
+        for i in range(k):
+            normal = np.array(draws.normals[s, i])
+            length = float(np.linalg.norm(normal))
+            if length < ZERO_LENGTH:
+                ready[s] = False
+                break
+            normal /= length
+            normals[s, i] = normal
+            if dim == 2:
+                tangents[s, i] = rot90(normal)
+                continue
+            assert draws.tangents is not None
+            given = np.array(draws.tangents[s, i])
+            projected = given - float(given @ normal) * normal
+            norm = float(np.linalg.norm(projected))
+            if norm < 1e-9 * max(1.0, float(np.linalg.norm(given))):
+                ready[s] = False
+                break
+            tangents[s, i] = projected / norm
+    return normals, tangents
+
+
+def _torques(lever: FloatArray, forces: FloatArray, scale: float) -> FloatArray:
+    """
+    Scaled torques of forces about the centre of mass, as ``primitive_wrenches`` has them.
+
+    3D: (..., 3), :func:`scaled_torques`; planar: (..., 1), ``scale * cross2(lever, f)``.
+    """
+    if forces.shape[-1] == 3:
+        return scaled_torques(lever, forces, scale)
+    return (scale * cross2(lever, forces))[..., np.newaxis]
