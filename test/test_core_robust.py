@@ -1,6 +1,7 @@
 """Tests of grasp quality under uncertainty (grasp_planner.core.robust)."""
 
 from dataclasses import dataclass
+import functools
 import math
 
 from grasp_factories import antipodal_pair, planar_pair, tripod
@@ -171,6 +172,65 @@ def test_shortcuts_give_exactly_evaluate_grasps_answers(monkeypatch):
     slow = robust_quality(grasp, uncertainty, 40, 5)
     np.testing.assert_array_equal(slow.force_closure, fast.force_closure)
     np.testing.assert_array_equal(slow.epsilons, fast.epsilons)
+
+
+def random_hard_grasp(rng, dim, fingers):
+    """Make hard fingers at random points with random inward-ish normals and frictions."""
+    contacts = []
+    for _ in range(fingers):
+        position = rng.uniform(-0.05, 0.05, dim)
+        normal = -position / np.linalg.norm(position) + 0.4 * rng.standard_normal(dim)
+        contacts.append(Contact(position, normal, rng.uniform(0.1, 0.9)))
+    return Grasp(contacts, center_of_mass=rng.uniform(-0.005, 0.005, dim),
+                 torque_scale=rng.uniform(10.0, 40.0))
+
+
+@pytest.mark.parametrize('dim', [2, 3])
+def test_batched_prescreen_gives_exactly_the_per_sample_answers(dim):
+    # robust_quality's stacked separation and rank checks, then hull_quality, must decide
+    # every sample as wrench_quality does on its own, epsilon to the bit.
+    rng = np.random.default_rng(dim)
+    outcomes = {'out': 0, 'hull': 0, 'alone': 0}
+    closures = set()
+    for trial in range(10):
+        grasp = random_hard_grasp(rng, dim, 2 + dim % 2 + trial % 3)
+        uncertainty = Uncertainty(0.003, 0.3, 0.4 if trial % 3 == 0 else 0.1, 0.004, 0.2)
+        draws = perturbed_arrays(grasp, uncertainty, 60, trial)
+        rows = hard_finger_sample_wrenches(grasp, draws, 8)
+        directions = _robust_sample.candidate_directions(grasp, 8)
+        screens = _robust_sample.prescreen(rows, directions)
+        for index, (row, screen) in enumerate(zip(rows, screens)):
+            sample = sample_grasp(grasp, draws, index)
+            exact = functools.partial(evaluate_grasp, sample, 8)
+            expected = _robust_sample.wrench_quality(row, directions, exact)
+            if screen is None:
+                outcomes['alone'] += 1
+                continue
+            scale = float(np.max(np.linalg.norm(row, axis=1)))
+            assert screen.scale == scale
+            if screen.out:
+                outcomes['out'] += 1
+                assert expected == (False, 0.0)
+            else:
+                outcomes['hull'] += 1
+                assert np.array_equal(screen.unit, row / scale)
+                assert _robust_sample.hull_quality(screen.unit, screen.scale, exact) == expected
+            closures.add(expected[0])
+    assert outcomes['out'] > 20 and outcomes['hull'] > 20 and closures == {False, True}
+
+
+def test_samples_within_the_prescreen_band_are_decided_alone(monkeypatch):
+    grasp, uncertainty = planar_pair(0.5), Uncertainty(0.002, 0.3, 0.3, 0.002, 0.1)
+    fast = robust_quality(grasp, uncertainty, 60, 3)
+    monkeypatch.setattr(_robust_sample, 'PRESCREEN_BAND', 10.0)
+    draws = perturbed_arrays(grasp, uncertainty, 60, 3)
+    rows = hard_finger_sample_wrenches(grasp, draws, 8)
+    assert _robust_sample.prescreen(
+        rows, _robust_sample.candidate_directions(grasp, 8)) == [None] * 60
+    alone = robust_quality(grasp, uncertainty, 60, 3)
+    np.testing.assert_array_equal(alone.force_closure, fast.force_closure)
+    np.testing.assert_array_equal(alone.epsilons, fast.epsilons)
+    assert 0.0 < fast.p_force_closure < 1.0
 
 
 def test_samples_proved_out_of_closure_near_the_boundary_are_evaluate_grasps_answers(

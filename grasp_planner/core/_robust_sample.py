@@ -10,10 +10,10 @@ separating direction or the hull's nearest facet makes the answer certain (docs/
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, NamedTuple, Optional
 
 from grasp_planner.core import _fast_hull
-from grasp_planner.core._typing import FloatArray
+from grasp_planner.core._typing import BoolArray, FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.quality import DEFAULT_TOLERANCES, evaluate_grasp, GraspQuality
 from grasp_planner.core.wrench import primitive_wrenches
@@ -118,6 +118,17 @@ def wrench_quality(wrenches: FloatArray, directions: FloatArray,
     centred = unit - unit.mean(axis=0)
     if int(np.count_nonzero(np.linalg.svd(centred, compute_uv=False) > cutoff)) < dim:
         return False, 0.0
+    return hull_quality(unit, scale, exact)
+
+
+def hull_quality(unit: FloatArray, scale: float,
+                 exact: Callable[[], GraspQuality]) -> tuple[bool, float]:
+    """
+    Finish :func:`wrench_quality` for wrenches that passed its separation and rank checks.
+
+    ``unit`` is the (N, n) wrench array divided by its largest norm ``scale``; the nearest
+    facet decides, then the compiled closure simplex, then ``exact``.
+    """
     fast = _fast_hull.nearest_facet(unit)
     if fast is not None:
         nearest = fast.epsilon
@@ -140,3 +151,90 @@ def wrench_quality(wrenches: FloatArray, directions: FloatArray,
         return False, 0.0
     quality = exact()
     return bool(quality.force_closure), float(quality.epsilon)
+
+
+#: Half-width of the band around a prescreen threshold inside which :func:`prescreen` leaves
+#: the sample to :func:`wrench_quality`, relative to the wrench scale (the support check) or
+#: to the largest singular value (the rank checks). The batched products, means and
+#: decompositions may round differently from the per-sample ones, by a few units of 1e-16
+#: relative; outside the band both give the same decision.
+PRESCREEN_BAND = 1e-12
+
+
+class Screen(NamedTuple):
+    """:func:`prescreen`'s answer for one sample: out of closure, or its normalized wrenches."""
+
+    #: A check put the sample out of closure (:func:`wrench_quality` gives ``(False, 0.0)``).
+    out: bool
+    #: The wrenches divided by ``scale`` (None when ``out``).
+    unit: Optional[FloatArray]
+    #: The largest wrench norm, as :func:`wrench_quality` computes it.
+    scale: float
+
+
+def prescreen(rows: list[Optional[FloatArray]],
+              directions: FloatArray) -> list[Optional[Screen]]:
+    """
+    Run the separation and rank checks of :func:`wrench_quality` on many samples at once.
+
+    Samples whose wrench arrays share a shape are stacked, and each check runs once on the
+    stack. Entry ``s`` is a :class:`Screen` with ``out`` where a check puts sample ``s`` out
+    of closure (the answer of :func:`wrench_quality`: ``(False, 0.0)``), one with ``unit`` and
+    ``scale`` where every check passes (then :func:`hull_quality` ``(unit, scale, exact)`` is
+    its answer), and None where
+    a value falls within :data:`PRESCREEN_BAND` of its threshold or the sample is not batched
+    (then :func:`wrench_quality` decides it alone). ``scale`` is the largest wrench norm as
+    :func:`wrench_quality` computes it, bit for bit (a sum of at most 8 squares along the last
+    axis, in the same order whatever the batch), and ``unit`` is the array divided by it.
+
+    Parameters
+    ----------
+    rows : list of (N_s, n) float or None
+        The samples' primitive wrenches; None entries are left as None.
+    directions : (n, C) float
+        :func:`candidate_directions` of the nominal grasp.
+
+    """
+    screens: list[Optional[Screen]] = [None] * len(rows)
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for index, row in enumerate(rows):
+        if row is not None:
+            groups.setdefault(row.shape, []).append(index)
+    for (count, dim), members in groups.items():
+        if count < dim + 1 or dim > 8:
+            continue
+        stack = np.stack([rows[index] for index in members])               # (S, N, n)
+        scales = np.max(np.linalg.norm(stack, axis=2), axis=1)
+        usable = scales > 0.0
+        units = stack / np.where(usable, scales, 1.0)[:, np.newaxis, np.newaxis]
+        support = np.min(np.max(units @ directions, axis=1), axis=1) + DECISIVE_MARGIN
+        support_out = support < -PRESCREEN_BAND
+        support_in = support > PRESCREEN_BAND
+        singular = np.linalg.svd(units, compute_uv=False)                  # (S, n)
+        top = singular[:, :1]
+        rank_out, rank_in = _rank_checks(singular, top)
+        centred_out, centred_in = _rank_checks(
+            np.linalg.svd(units - units.mean(axis=1, keepdims=True), compute_uv=False), top)
+        out = usable & (support_out | rank_out | centred_out)
+        passed = usable & ~out & support_in & rank_in & centred_in
+        for position, index in enumerate(members):
+            if out[position]:
+                screens[index] = Screen(True, None, float(scales[position]))
+            elif passed[position]:
+                screens[index] = Screen(False, units[position], float(scales[position]))
+    return screens
+
+
+def _rank_checks(singular: FloatArray, top: FloatArray) -> tuple[BoolArray, BoolArray]:
+    """
+    Rank below n for certain, and rank n for certain, from each matrix's singular values.
+
+    ``singular`` (S, n); a value counts when it exceeds ``DEFAULT_TOLERANCES.rank`` times
+    ``top`` (S, 1), the largest singular value of the normalized wrenches, as in
+    :func:`wrench_quality`; one within :data:`PRESCREEN_BAND` times ``top`` of that cutoff
+    makes the matrix neither.
+    """
+    cutoff = DEFAULT_TOLERANCES.rank * top
+    near = np.any(np.abs(singular - cutoff) <= PRESCREEN_BAND * top, axis=1)
+    full = np.all(singular > cutoff, axis=1)
+    return ~near & ~full, ~near & full

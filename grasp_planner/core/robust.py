@@ -48,7 +48,8 @@ from typing import Callable, Iterator, Literal, Optional, Sequence, TYPE_CHECKIN
 from grasp_planner.core._checks import check_number
 from grasp_planner.core._perturb import (hard_finger_sample_wrenches, perturbed_arrays,
                                          PerturbedArrays, sample_grasp)
-from grasp_planner.core._robust_sample import candidate_directions, wrench_quality
+from grasp_planner.core._robust_sample import (candidate_directions, hull_quality, prescreen,
+                                               wrench_quality)
 from grasp_planner.core._typing import BoolArray, FloatArray
 from grasp_planner.core.contact import Grasp
 from grasp_planner.core.contact_models import ContactModel
@@ -314,18 +315,23 @@ def robust_quality(grasp: Grasp, uncertainty: Uncertainty, samples: int = 100, s
         return summarize(closure, np.zeros(closure.shape[0]), failures, with_epsilon=False)
     arrays = perturbed_arrays(grasp, uncertainty, count, _check_seed(seed))
     directions = candidate_directions(grasp, edges)
-    # A grasp of 3D hard fingers has every sample's wrenches computed at once, bit for bit
-    # those of the sample's grasp, which is then built only for evaluate_grasp near the
-    # boundary; other grasps, and samples the batch leaves out, are built one by one.
-    batched = grasp.dim == 3 and all(c.model is ContactModel.HARD_FINGER
-                                     for c in grasp.contacts)
+    # A grasp of hard fingers (3D or planar) has every sample's wrenches computed at once,
+    # bit for bit those of the sample's grasp, which is then built only for evaluate_grasp
+    # near the boundary; other grasps, and samples the batch leaves out, are built one by one.
+    batched = all(c.model is ContactModel.HARD_FINGER for c in grasp.contacts)
     rows = (hard_finger_sample_wrenches(grasp, arrays, edges) if batched
             else [None] * count)
+    # The separation and rank checks run on all batched samples at once; the loop then takes
+    # each sample's hull and, near the boundary, evaluate_grasp, in order.
+    screens = prescreen(rows, directions)
     closure = np.zeros(count, dtype=bool)
     epsilons = np.zeros(count)
     failures = 0
     for index in range(count):
         _check_stop(should_stop)
+        screen = screens[index]
+        if screen is not None and screen.out:
+            continue
         sample_wrenches = rows[index]
         if sample_wrenches is not None:
             exact = functools.partial(_evaluate_sample, grasp, arrays, index, edges)
@@ -334,7 +340,11 @@ def robust_quality(grasp: Grasp, uncertainty: Uncertainty, samples: int = 100, s
             exact = functools.partial(evaluate_grasp, sample, edges)
             sample_wrenches = primitive_wrenches(sample, edges)[0]
         try:
-            closure[index], epsilons[index] = wrench_quality(sample_wrenches, directions, exact)
+            if screen is None or screen.unit is None:
+                closure[index], epsilons[index] = wrench_quality(sample_wrenches, directions,
+                                                                 exact)
+            else:
+                closure[index], epsilons[index] = hull_quality(screen.unit, screen.scale, exact)
         except SolverError:
             failures += 1
     return summarize(closure, epsilons, failures)
