@@ -67,6 +67,25 @@ def oracle(wrenches):
     return np.array([evaluate_wrenches(w).force_closure for w in wrenches])
 
 
+def the_lp(wrenches):
+    """
+    Return the closure LP's decision (t* > 1e-6) for every set, with rank and count checks.
+
+    The qhull and HiGHS evaluate_wrenches (the algorithm before the compiled paths) decides
+    where it agrees with the certificates; the LP solved in rational arithmetic wherever they
+    differ or no certificate decides (HiGHS's t* may be up to its primal tolerance, 1e-7,
+    off near the threshold).
+    """
+    with oracle_path():
+        highs = np.array([evaluate_wrenches(w).force_closure for w in wrenches])
+    codes = certify_closure(wrenches)
+    truth = highs.copy()
+    for index in np.flatnonzero((codes == UNDECIDED) | ((codes == IN_CLOSURE) != highs)):
+        w = wrenches[index]
+        truth[index] = exact_margin(w / np.max(np.linalg.norm(w, axis=1))) > LP_TOLERANCE
+    return truth
+
+
 def test_random_grasps_decided_as_evaluate_wrenches():
     rng = np.random.default_rng(7)
     sets = []
@@ -85,7 +104,7 @@ def test_random_grasps_decided_as_evaluate_wrenches():
     np.testing.assert_array_equal(closure_decisions(wrenches), expected)
 
 
-def test_near_boundary_grasps_decided_as_evaluate_wrenches():
+def test_near_boundary_grasps_decided_as_the_exact_lp():
     rng = np.random.default_rng(3)
     sets = []
     while len(sets) < 8 * 12:
@@ -97,17 +116,18 @@ def test_near_boundary_grasps_decided_as_evaluate_wrenches():
             moved = with_friction(grasp, threshold * (1.0 + offset))
             sets.append(primitive_wrenches(moved, 8)[0])
     wrenches = np.array(sets)
-    expected = oracle(wrenches)
+    expected = the_lp(wrenches)
     codes = certify_closure(wrenches)
     assert np.count_nonzero(expected) >= len(expected) // 4
     assert not np.any((codes == IN_CLOSURE) & ~expected)
     assert not np.any((codes == NOT_IN_CLOSURE) & expected)
-    # The sets within 1e-6 of the threshold are left to the exact test.
-    assert np.count_nonzero(codes == UNDECIDED) > 0
+    # The rigorous bounds decide even the sets a relative 1e-9 of mu from the threshold.
+    assert np.count_nonzero(codes == UNDECIDED) < 0.05 * len(codes)
     np.testing.assert_array_equal(closure_decisions(wrenches), expected)
+    np.testing.assert_array_equal(oracle(wrenches), expected)
 
 
-def test_bench_grasps_decided_as_evaluate_wrenches():
+def test_bench_grasps_decided_as_the_exact_lp():
     # A small copy of bench.bench_closure: random 3- and 4-finger grasps, and grasps within a
     # relative 1e-2 ... 1e-9 of their LP threshold on both sides.
     rng = np.random.default_rng(12)
@@ -123,11 +143,12 @@ def test_bench_grasps_decided_as_evaluate_wrenches():
     groups = [wrenches_of(random3), wrenches_of(random4), np.concatenate(list(near.values()))]
     assert sum(len(wrenches) for wrenches in groups) == 320
     for wrenches in groups:
-        expected = oracle(wrenches)
+        expected = the_lp(wrenches)
         codes = certify_closure(wrenches)
         assert not np.any((codes == IN_CLOSURE) & ~expected)
         assert not np.any((codes == NOT_IN_CLOSURE) & expected)
         np.testing.assert_array_equal(closure_decisions(wrenches), expected)
+        np.testing.assert_array_equal(oracle(wrenches), expected)
     # The grasps a relative 1e-2 away lie on their side of the threshold.
     assert not np.any(oracle(near[(-1.0, 1e-2)])) and np.all(oracle(near[(1.0, 1e-2)]))
     # Against the LP solved exactly: the certificates never contradict it, and the simplex's

@@ -9,6 +9,8 @@ weakest direction of the oracle; the fallbacks must give the oracle's answer its
 """
 
 import math
+from pathlib import Path
+import sys
 
 from grasp_factories import (
     antipodal_pair,
@@ -26,6 +28,10 @@ from grasp_planner.core import quality as quality_module
 from grasp_planner.core.quality import DEFAULT_TOLERANCES
 import numpy as np
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench.exact_lp import exact_margin  # noqa: E402, I100
 
 
 def both(wrenches):
@@ -180,8 +186,29 @@ def test_near_boundary_grasps_found_by_bisection_match():
                 low = mid
         for mu in (low, high, high * (1 + 1e-6), high * (1 + 1e-3)):
             grasp = with_friction(base, mu)
-            assert_same(primitive_wrenches(grasp, 8)[0])
+            assert_same_or_highs_wrong(primitive_wrenches(grasp, 8)[0])
         checked += 1
+
+
+def assert_same_or_highs_wrong(wrenches):
+    """
+    Assert that the compiled path answers as the oracle, or as the LP solved exactly.
+
+    Within HiGHS's primal tolerance (1e-7) of the LP threshold 1e-6 the oracle's t* may lie on
+    the wrong side of it; the compiled path's near-threshold certificates decide as the exact
+    LP there, with its t* to roundoff.
+    """
+    fast, oracle = both(wrenches)
+    if (fast.force_closure == oracle.force_closure
+            and fast.closure_margin == pytest.approx(oracle.closure_margin, rel=1e-6,
+                                                     abs=1e-7)):
+        assert_same(wrenches)
+        return
+    points = np.array(wrenches, dtype=float)
+    exact = float(exact_margin(points / np.max(np.linalg.norm(points, axis=1))))
+    assert fast.force_closure == (exact > DEFAULT_TOLERANCES.closure)
+    assert abs(fast.closure_margin - exact) < 1e-12
+    assert fast.volume == pytest.approx(oracle.volume, rel=1e-9, abs=0.0)
 
 
 def test_a_facet_limit_falls_back_to_qhull_with_the_oracles_answer(monkeypatch):
@@ -287,3 +314,8 @@ def test_load_quality_kernels_waits_for_the_compiled_path():
     for bad in (-1.0, float('nan'), True, 'soon'):
         with pytest.raises(InvalidInputError, match='timeout'):
             load_quality_kernels(bad)
+
+
+def test_the_compiled_lp_decides_at_evaluate_wrenches_tolerance():
+    # The near-threshold certificates of the compiled LP decide at t* = CLOSURE_THRESHOLD.
+    assert _fast_hull.CLOSURE_THRESHOLD == DEFAULT_TOLERANCES.closure

@@ -12,9 +12,11 @@ and HiGHS path, which stays the oracle of the tests:
   many facets), a nearest hyperplane that some original point lies above by more
   than :data:`SUPPORT_TOLERANCE`, a radius below :data:`MIN_RADIUS` (near the boundary, where
   qhull's hull tolerance decides), a volume that is not finite and positive;
-- the LP: any set that the simplex's certificates do not decide as in closure or as
-  infeasible (a margin certified to be far above the LP tolerance, or a Farkas vector with a
-  margin); those answers are the ones HiGHS gives, t* to roundoff and 0.0.
+- the LP: any set that the simplex's certificates do not decide (a margin certified to be
+  far above the LP tolerance, or a Farkas vector with a margin; near the tolerance, rigorous
+  bounds on t* at least 1e-11 from it: :data:`CLOSURE_THRESHOLD`); those answers are t* to
+  roundoff, or 0.0 for an infeasible LP, where HiGHS's t* may be up to its primal tolerance
+  off near the threshold.
 
 The joggle is a fixed array per shape (seeded uniform noise of size :data:`JOGGLE`), so the
 answers depend on the input only, never on the machine. The kernels are numba code cached on
@@ -45,8 +47,9 @@ JOGGLE_SEED = 20261222
 #: Relative distance by which an original point may lie above the nearest hyperplane found.
 SUPPORT_TOLERANCE = 1e-12
 #: Smallest relative radius the compiled hull reports; below it qhull decides (the hull
-#: tolerance of evaluate_wrenches is 1e-12).
-MIN_RADIUS = 1e-8
+#: tolerance of evaluate_wrenches is 1e-12). The hull's distances carry an absolute error of
+#: a few 1e-16 (relative to the scale), which below 1e-6 could exceed 1e-9 of epsilon.
+MIN_RADIUS = 1e-6
 #: Smallest pivot ratio (smallest over largest pivot) of a facet's original vertices for its
 #: hyperplane to count for epsilon: a flat facet (coplanar original points) spans none.
 WELL_CONDITIONED = 1e-8
@@ -58,6 +61,9 @@ _DECISIVE_MARGIN = 1e-5
 _MAX_ZERO_MARGIN = 1e-8
 _MAX_RESIDUAL = 1e-10
 _MIN_CERTIFIED_RADIUS = 1e-8
+#: evaluate_wrenches' closure LP tolerance (``DEFAULT_TOLERANCES.closure``; a test checks they
+#: agree), at which the simplex's near-threshold certificates decide.
+CLOSURE_THRESHOLD = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,7 +127,7 @@ class _Kernels:
                                       _hull_kernel.workspace(64, 6))
             _closure_lp.decide_batch(unit[np.newaxis], np.array([12.0]), np.ones(1),
                                      _DECISIVE_MARGIN, _MAX_ZERO_MARGIN, _MAX_RESIDUAL,
-                                     _MIN_CERTIFIED_RADIUS)
+                                     _MIN_CERTIFIED_RADIUS, CLOSURE_THRESHOLD)
             self._hull, self._lp = _hull_kernel, _closure_lp
         except Exception as error:  # noqa: B902 - numba and its compiler raise anything
             self.error = error
@@ -228,8 +234,10 @@ def closure_margin(unit: FloatArray) -> Optional[float]:
     """
     Return the closure LP's optimum t* where the compiled simplex certifies it, else None.
 
-    Returns t* (to roundoff) for a set certified in closure with a margin far above the LP
-    tolerance, 0.0 for a set whose LP a Farkas vector proves infeasible, None otherwise.
+    Returns t* (to roundoff) for a set certified in closure, with a margin far above the LP
+    tolerance or with rigorous bounds above it near it; 0.0 for a set whose LP a Farkas
+    vector proves infeasible; t* (to roundoff, at least 0) for a set whose dual bound puts it
+    far below the tolerance, or rigorously below it near it; None otherwise.
     """
     certified = _certify(unit)
     if certified is None:
@@ -237,9 +245,7 @@ def closure_margin(unit: FloatArray) -> Optional[float]:
     in_closure, bound = certified
     if in_closure:
         return float(min(bound, 1.0))
-    if bound < 0.0:
-        return 0.0
-    return None
+    return max(float(bound), 0.0)
 
 
 def closure_certified(unit: FloatArray) -> Optional[bool]:
@@ -263,7 +269,8 @@ def _certify(unit: FloatArray) -> Optional[tuple[bool, float]]:
     size = float(points.shape[1])
     try:
         codes, bounds = lp.decide_batch(points, np.array([size]), np.ones(1), _DECISIVE_MARGIN,
-                                        _MAX_ZERO_MARGIN, _MAX_RESIDUAL, _MIN_CERTIFIED_RADIUS)
+                                        _MAX_ZERO_MARGIN, _MAX_RESIDUAL, _MIN_CERTIFIED_RADIUS,
+                                        CLOSURE_THRESHOLD)
     except np.linalg.LinAlgError:
         # A basis singular to machine precision (numba's solve raises): not certified.
         return None

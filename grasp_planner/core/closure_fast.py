@@ -24,6 +24,14 @@ the original wrenches, with margins far from the tolerances of evaluate_wrenches
   1e-9 sqrt(N) on unit rows; a ball of radius e bounds both singular value tests from below by
   e).
 
+Near the LP tolerance, a set without repeated wrenches is also decided by rigorous bounds on
+t*, the rounding of every dot product allowed for (:data:`CLOSURE_THRESHOLD`; docs/core.md):
+in closure when a lower bound, from the combination corrected by its residual, exceeds it by
+1e-11 (with singular values above 1e-4 and a certified ball above 1e-10); not in closure when
+an upper bound, from the repaired dual point, is 1e-11 below it, or when a Farkas plane
+separates every wrench by more than the rounding. Those decisions are the exact LP's, where
+HiGHS's t* may be up to its primal tolerance (1e-7) off.
+
 A set no check accepts (within those margins of the boundary, nearly degenerate, or a simplex
 that stalled) is decided by ``evaluate_wrenches`` itself, which stays the oracle. The sets of
 a batch share one shape ``(N, n)``; a set may repeat a wrench (a frictionless contact written
@@ -52,6 +60,10 @@ MIN_CERTIFIED_RADIUS = 1e-8
 MAX_ZERO_MARGIN = 1e-8
 #: Largest residual |W^T beta| of a projected combination that a certificate accepts.
 MAX_RESIDUAL = 1e-10
+#: The closure LP tolerance of evaluate_wrenches, at which the near-threshold certificates
+#: decide a set without repeated wrenches (rigorous bounds on t*, rounding included, at least
+#: 1e-11 from it).
+CLOSURE_THRESHOLD = DEFAULT_TOLERANCES.closure
 
 __all__ = ['certified_margins', 'certify_closure', 'closure_decisions', 'IN_CLOSURE',
            'NOT_IN_CLOSURE', 'UNDECIDED']
@@ -95,7 +107,8 @@ def certified_margins(wrenches: FloatArray, multiplicity: Optional[IntArray] = N
         A lower bound on the closure LP's optimum t* from a checked positive combination (the
         optimum itself, to roundoff, when the simplex ended optimal), for the sets in closure
         and for the undecided sets that have one; -1.0 for a set whose LP a Farkas plane
-        proves infeasible; 0.0 otherwise.
+        proves infeasible; the dual bound (t* to roundoff, at least 0) for a set a dual bound
+        puts out of closure; 0.0 otherwise.
 
     """
     points = np.asarray(wrenches, dtype=np.float64)
@@ -129,7 +142,7 @@ def _decide(unit: FloatArray, real: FloatArray,
     """
     try:
         return decide_batch(unit, real, copies, DECISIVE_MARGIN, MAX_ZERO_MARGIN,
-                            MAX_RESIDUAL, MIN_CERTIFIED_RADIUS)
+                            MAX_RESIDUAL, MIN_CERTIFIED_RADIUS, CLOSURE_THRESHOLD)
     except np.linalg.LinAlgError:
         codes = np.full(unit.shape[0], UNDECIDED, dtype=np.int64)
         bounds = np.zeros(unit.shape[0])
@@ -137,7 +150,7 @@ def _decide(unit: FloatArray, real: FloatArray,
             try:
                 single = decide_batch(unit[s:s + 1], real[s:s + 1], copies[s:s + 1],
                                       DECISIVE_MARGIN, MAX_ZERO_MARGIN, MAX_RESIDUAL,
-                                      MIN_CERTIFIED_RADIUS)
+                                      MIN_CERTIFIED_RADIUS, CLOSURE_THRESHOLD)
             except np.linalg.LinAlgError:
                 continue
             codes[s], bounds[s] = single[0][0], single[1][0]
