@@ -10,9 +10,10 @@ simplex's checked combinations), then moved a relative +-1e-2, 1e-4, 1e-6 or 1e-
 Their wrenches are those of ``primitive_wrenches(Grasp(...), 8)`` (built for all grasps at
 once by ``batch_wrenches``; test/test_core_closure_fast.py compares the two).
 
-Identity: every grasp's certificate (``certify_closure``) is compared with the decision of
-``evaluate_wrenches``, the oracle; ``closure_decisions`` leaves the undecided ones to that
-oracle, so its decisions differ from the oracle's exactly where a certificate does. Speed: on a
+Identity: every grasp's decision by ``closure_decisions`` is compared with the LP's: the
+decision of ``evaluate_wrenches`` on the qhull and HiGHS path (``oracle_path``) where it agrees
+with the certificate, the closure LP solved in rational arithmetic (``bench.exact_lp``) where
+they differ or no certificate decides. Speed: on a
 sample of each row, ``closure_decisions`` with its default exact test (``evaluate_wrenches``
 for the undecided sets) against ``scipy.optimize.linprog`` (HiGHS) on each grasp's closure LP
 (``bench.baselines.closure_lp``), in the same process.
@@ -29,14 +30,13 @@ import time
 from bench.baselines import closure_lp
 from bench.exact_lp import exact_margin
 from grasp_planner.core import Contact, evaluate_wrenches, Grasp
-from grasp_planner.core._fast_hull import KERNELS
+from grasp_planner.core._fast_hull import KERNELS, oracle_path
 from grasp_planner.core._perturb import PerturbedArrays
 from grasp_planner.core._robust_fast import batch_wrenches
 from grasp_planner.core.closure_fast import (
     certified_margins,
     closure_decisions,
     IN_CLOSURE,
-    NOT_IN_CLOSURE,
     UNDECIDED,
 )
 from grasp_planner.core.contact import default_tangent
@@ -128,13 +128,22 @@ def thresholds(rng: np.random.Generator, count: int) -> tuple[PerturbedArrays, n
 
 
 def measure(wrenches: np.ndarray) -> dict[str, float]:
-    """Compare the certificates with the oracle on every set; time a sample of them."""
+    """Compare the certificates with the LP on every set; time a sample of them."""
     codes, margins = certified_margins(wrenches)
+    with oracle_path():
+        # The qhull and HiGHS oracle: evaluate_wrenches as it was before the compiled paths.
+        highs = np.array([evaluate_wrenches(w).force_closure for w in wrenches])
+    certified = codes != UNDECIDED
+    disagree = certified & ((codes == IN_CLOSURE) != highs)
+    # The LP solved exactly decides where the certificate and HiGHS differ, and for the sets
+    # no certificate decides.
+    truth = highs.copy()
+    for index in np.flatnonzero(disagree | ~certified):
+        truth[index] = bool(exact_margin(unit_of(wrenches[index])) > LP_TOLERANCE)
     expected = np.array([evaluate_wrenches(w).force_closure for w in wrenches])
     decided = np.where(codes == UNDECIDED, expected, codes == IN_CLOSURE)
     assert np.array_equal(decided, closure_decisions(wrenches, lambda s: bool(expected[s])))
-    wrong = int(np.count_nonzero((codes == IN_CLOSURE) & ~expected)
-                + np.count_nonzero((codes == NOT_IN_CLOSURE) & expected))
+    wrong = int(np.count_nonzero(decided != truth))
     sample = wrenches[:TIMED]
     closure_decisions(sample[:4])
     start = time.perf_counter()
@@ -144,12 +153,18 @@ def measure(wrenches: np.ndarray) -> dict[str, float]:
     for w in wrenches[:BASELINE]:
         closure_lp(w)
     lp = (time.perf_counter() - start) / min(BASELINE, len(wrenches))
-    return {'count': len(wrenches), 'closure': float(np.mean(expected)),
+    return {'count': len(wrenches), 'closure': float(np.mean(truth)),
             'exact': int(np.count_nonzero(codes == UNDECIDED)),
             'exact_timed': int(np.count_nonzero(codes[:TIMED] == UNDECIDED)),
             'fast_us': 1e6 * fast, 'lp_us': 1e6 * lp, 'mismatches': wrong,
+            'highs_differs': int(np.count_nonzero(decided != highs)),
             **against_exact(wrenches[:EXACT], codes[:EXACT], margins[:EXACT],
                             expected[:EXACT])}
+
+
+def unit_of(wrenches: np.ndarray) -> np.ndarray:
+    """Return a set divided by its largest wrench norm, as evaluate_wrenches normalizes it."""
+    return wrenches / np.max(np.linalg.norm(wrenches, axis=1))
 
 
 def against_exact(wrenches: np.ndarray, codes: np.ndarray, margins: np.ndarray,
@@ -157,7 +172,7 @@ def against_exact(wrenches: np.ndarray, codes: np.ndarray, margins: np.ndarray,
     """Compare the oracle, HiGHS's t*, the certificates and their t* with the exact LP."""
     oracle_wrong, certified_wrong, highs_error, simplex_error = 0, 0, 0.0, 0.0
     for w, code, margin, closure in zip(wrenches, codes, margins, expected):
-        unit = w / np.max(np.linalg.norm(w, axis=1))
+        unit = unit_of(w)
         exact = exact_margin(unit)
         above = exact > LP_TOLERANCE
         oracle_wrong += int(closure != above)
@@ -199,21 +214,26 @@ def run(quick: bool = False, grasps: int = GRASPS) -> str:
         '',
         '`closure_decisions(wrenches)` on (S, N, 6) batches of primitive wrenches (m = 8): '
         'a compiled simplex per set whose answer is checked against the wrenches (Farkas '
-        'plane, dual bound or a certified positive combination, each with a margin of 10 '
-        'times the LP tolerance or more), `evaluate_wrenches` where no check is conclusive. '
-        'Near the threshold: 3-finger grasps, one friction for all fingers, bisected to where '
-        'the closure LP optimum t* reaches the tolerance 1e-6 of `evaluate_wrenches` (its '
-        'closure threshold), then moved a relative -x and +x (half the row each). '
-        'Identity: the certificate of every grasp against `evaluate_wrenches` (the oracle; '
-        "the undecided grasps get the oracle's answer). Speed: `closure_decisions` with its "
-        f'exact test on the first {TIMED} grasps of each row against '
-        '`scipy.optimize.linprog` (HiGHS) on the closure LP of each of the first '
-        f'{BASELINE} (`bench.baselines.closure_lp`), same process. Command: '
-        f'`.venv/bin/python -m bench.bench_closure --grasps {count}` (or `make bench`).',
+        'plane, dual bound or a certified positive combination; far from the LP tolerance '
+        '1e-6 with margins of 10 times it, near it with rigorous bounds on t*, rounding '
+        'included, at least 1e-11 from it), `evaluate_wrenches` where no check is '
+        'conclusive. Near the threshold: 3-finger grasps, one friction for all fingers, '
+        'bisected to where the closure LP optimum t* reaches the tolerance 1e-6 of '
+        '`evaluate_wrenches` (its closure threshold), then moved a relative -x and +x (half '
+        'the row each). Identity, on every grasp: the decision of `closure_decisions` against '
+        'the LP, that is the qhull and HiGHS `evaluate_wrenches` (`oracle_path`, the '
+        'algorithm before the compiled paths) where the two agree, and the closure LP solved '
+        'in rational arithmetic on the same float data (`bench.exact_lp`: no rounding, no '
+        'tolerance; t* > 1e-6) wherever they differ and wherever no certificate decides. '
+        'Speed: `closure_decisions` with its exact test on the first '
+        f'{TIMED} grasps of each row against `scipy.optimize.linprog` (HiGHS) on the closure '
+        f'LP of each of the first {BASELINE} (`bench.baselines.closure_lp`), same process. '
+        f'Command: `.venv/bin/python -m bench.bench_closure --grasps {count}` (or '
+        '`make bench`).',
         '',
-        '| grasps | count | in closure | left to the exact test | decisions differing from '
-        'the oracle | batched [us/grasp] | linprog [us/grasp] | ratio |',
-        '|---|---|---|---|---|---|---|---|',
+        '| grasps | count | in closure | left to the exact test | differing from HiGHS | '
+        'decisions differing from the LP | batched [us/grasp] | linprog [us/grasp] | ratio |',
+        '|---|---|---|---|---|---|---|---|---|',
     ]
     total, wrong, slow, exact_lines = 0, 0, [], []
     for name, wrenches in rows:
@@ -229,32 +249,27 @@ def run(quick: bool = False, grasps: int = GRASPS) -> str:
             slow.append(name)
         lines.append(
             f"| {name} | {result['count']} | {result['closure']:.2f} | {result['exact']} | "
-            f"{result['mismatches']} | {result['fast_us']:.1f} | {result['lp_us']:.0f} | "
-            f'{ratio:.0f} |')
+            f"{result['highs_differs']} | {result['mismatches']} | {result['fast_us']:.1f} | "
+            f"{result['lp_us']:.0f} | {ratio:.0f} |")
     met = not wrong and not slow and total >= 100_000
-    lines += ['', f'{total} grasps, {wrong} decisions differing from the oracle.', '',
+    lines += ['', f'{total} grasps, {wrong} decisions differing from the LP.', '',
               'Issue 18, target 2 (at least 100x linprog per grasp, identical decisions on '
               f"100,000 random and near-threshold grasps): **{'met' if met else 'not met'}**"
               + ('' if not slow else f" (below 100x: {', '.join(slow)})") + '.', '',
-              f'The oracle against the exact LP, on the first {EXACT} grasps of each row: the '
-              'closure LP solved in rational arithmetic on the same float data '
-              '(`bench.exact_lp`, no rounding, no tolerance), its decision t* > 1e-6 against '
-              "`evaluate_wrenches`' decision; the t* that HiGHS alone reports "
-              "(`quality._closure_margin`, the oracle's LP where the certificates do not "
-              "decide) and the compiled simplex's checked t* (`certified_margins`, where it "
-              'has one) against the exact t*.', '',
-              '| grasps | sampled | oracle decisions differing from the exact LP | '
+              "\"Differing from HiGHS\" counts the grasps where HiGHS's t* is on the wrong side "
+              'of 1e-6: HiGHS accepts a primal infeasibility of 1e-7, and near the threshold its '
+              't* exceeds the exact one by up to the largest difference in the table below. '
+              '`evaluate_wrenches` itself now takes the same near-threshold certificates '
+              '(docs/core.md), so it decides those grasps as the exact LP does.', '',
+              f'On the first {EXACT} grasps of each row, every decision against the exact LP: '
+              "`evaluate_wrenches`' (compiled path), the certificates', and the t* that HiGHS "
+              "alone reports (`quality._closure_margin`, evaluate_wrenches' LP where no "
+              "certificate decides) and the compiled simplex's checked t* "
+              '(`certified_margins`, where it has one) against the exact t*.', '',
+              '| grasps | sampled | evaluate_wrenches decisions differing from the exact LP | '
               'largest abs(HiGHS t* - exact t*) | largest abs(simplex t* - exact t*) | '
               'certificates contradicting the exact LP |',
-              '|---|---|---|---|---|---|', *exact_lines, '',
-              'Near the threshold the grasps left to the exact test are those whose t* lies '
-              "between the certificates' margins (a dual bound of 1e-8, a combination or a "
-              'Farkas plane of 1e-5). There the decision of `evaluate_wrenches` is the one of '
-              "HiGHS's t*, which exceeds the exact t* by up to the largest difference above "
-              '(HiGHS accepts a primal infeasibility of 1e-7), while the simplex is within '
-              'roundoff of it: a certificate on the exact LP, however tight, would differ from '
-              'the oracle on the grasps counted in the third column; so would any narrower '
-              'margin, by the size of that difference.', '']
+              '|---|---|---|---|---|---|', *exact_lines, '']
     return '\n'.join(lines)
 
 

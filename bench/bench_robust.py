@@ -117,7 +117,8 @@ def run(quick: bool = False) -> str:
         'switched off (`grasp_planner.core._fast_hull.oracle_path`: qhull and HiGHS). "Before '
         'issue 18" is `robust_quality` as it was then, run here on the qhull path: a `Grasp` '
         'per sample, its primitive wrenches, the same shortcuts '
-        '(`bench.baselines.robust_quality_per_sample`); the batched wrenches and checks of today speed '
+        '(`bench.baselines.robust_quality_per_sample`); the batched wrenches and checks of '
+        'today speed '
         'the qhull path up too, so only this column is the state issue 18 started from, and '
         'its target 3b asks for a ratio of at least 4 against it. "Same" compares the three: '
         'identical closure per sample, epsilons within 1e-9 relative.',
