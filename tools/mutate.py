@@ -44,8 +44,9 @@ from typing import Optional
 import xml.etree.ElementTree as ElementTree
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-#: What the snapshot of the work tree holds (the tests read config/ and docs/ too).
-SNAPSHOT_ITEMS = ('grasp_planner', 'msg_adapters', 'test', 'config', 'docs', 'setup.cfg',
+#: What the snapshot of the work tree holds (the tests read config/ and docs/ too, and import
+#: the exact LP and the benchmark grasps from bench/).
+SNAPSHOT_ITEMS = ('grasp_planner', 'msg_adapters', 'test', 'bench', 'config', 'docs', 'setup.cfg',
                   'setup.py', 'package.xml', 'resource', 'README.md')
 #: Module (or package folder) -> the test files that stand for it.
 MODULES = {
