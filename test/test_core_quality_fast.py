@@ -224,6 +224,36 @@ def test_a_facet_limit_falls_back_to_qhull_with_the_oracles_answer(monkeypatch):
     np.testing.assert_array_equal(fast.weakest_direction, oracle.weakest_direction)
 
 
+@pytest.mark.parametrize('volume, facets', [(math.nan, None), (0.0, None), (None, 3)])
+def test_a_hull_answer_without_a_finite_volume_or_enough_facets_falls_back(
+        monkeypatch, volume, facets):
+    # A kernel status of OK with a non-finite or zero volume, or fewer than n + 1 facets, is
+    # not vouched for: qhull answers, and the fallback is counted.
+    assert _fast_hull.KERNELS.wait()
+    hull, lp = _fast_hull.KERNELS.get()
+
+    class Spoiled:
+        """The hull kernel, its answer's volume or facet count replaced."""
+
+        def __getattr__(self, name):
+            return getattr(hull, name)
+
+        def hull_metrics(self, *args):
+            answer = list(hull.hull_metrics(*args))
+            answer[3] = answer[3] if volume is None else volume
+            answer[4] = answer[4] if facets is None else facets
+            return tuple(answer)
+
+    wrenches, _ = primitive_wrenches(tripod(0.5), 8)
+    unit = wrenches / np.max(np.linalg.norm(wrenches, axis=1))
+    before = _fast_hull.KERNELS.fallbacks.get('volume', 0)
+    monkeypatch.setattr(_fast_hull.KERNELS, 'get', lambda: (Spoiled(), lp))
+    assert _fast_hull.nearest_facet(unit) is None
+    assert _fast_hull.KERNELS.fallbacks.get('volume', 0) == before + 1
+    fast, oracle = both(wrenches)
+    assert fast.epsilon == oracle.epsilon and fast.volume == oracle.volume
+
+
 def test_without_the_kernels_every_call_takes_the_oracle_path(monkeypatch):
     monkeypatch.setattr(_fast_hull.KERNELS, 'get', lambda: (None, None))
     wrenches, _ = primitive_wrenches(tripod(0.5), 8)
