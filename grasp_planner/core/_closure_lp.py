@@ -251,8 +251,8 @@ def _decide_one(unit: np.ndarray, distinct: float, copies: float, margin: float,
 
 #: Gap (absolute, on the LP optimum t* in [0, 1]) between a rigorous bound and the threshold
 #: that the near-threshold certificates demand: far above the bounds' own rounding (about
-#: 1e-15 N / sigma) and above what separates a float LP solver's t* from the exact one (HiGHS:
-#: under 2e-14 in docs/benchmarks.md), so that the oracle decides the same way.
+#: 1e-15 N / sigma) and above the change of t* that the rounding of the LP's mean column (a
+#: relative 1e-16 against the exact mean of the rows) can make.
 _NEAR_GAP = 1e-11
 #: Smallest singular value of the normalized set, and of the set centred on its mean, that a
 #: near-threshold closure certificate accepts: far above the rank cutoffs of evaluate_wrenches
