@@ -219,6 +219,18 @@ def test_batched_prescreen_gives_exactly_the_per_sample_answers(dim):
     assert outcomes['out'] > 20 and outcomes['hull'] > 20 and closures == {False, True}
 
 
+def test_the_prescreen_in_chunks_gives_the_same_answers(monkeypatch):
+    # The stacked checks run on chunks of samples (bounded memory); any chunk size answers
+    # alike, including chunks that split a shape group.
+    grasp, uncertainty = shifted_tripod(0.5), Uncertainty(0.004, 0.3, 0.3, 0.005, 0.2)
+    whole = robust_quality(grasp, uncertainty, 50, 4)
+    monkeypatch.setattr(_robust_sample, 'PRESCREEN_CHUNK', 7)
+    chunked = robust_quality(grasp, uncertainty, 50, 4)
+    np.testing.assert_array_equal(chunked.force_closure, whole.force_closure)
+    np.testing.assert_array_equal(chunked.epsilons, whole.epsilons)
+    assert 0.0 < whole.p_force_closure < 1.0
+
+
 def test_samples_within_the_prescreen_band_are_decided_alone(monkeypatch):
     grasp, uncertainty = planar_pair(0.5), Uncertainty(0.002, 0.3, 0.3, 0.002, 0.1)
     fast = robust_quality(grasp, uncertainty, 60, 3)

@@ -153,6 +153,9 @@ def hull_quality(unit: FloatArray, scale: float,
     return bool(quality.force_closure), float(quality.epsilon)
 
 
+#: Samples whose checks :func:`prescreen` stacks at once (its products with the candidate
+#: directions are (S, N, C) arrays: about 35 MB at 256 samples, 24 wrenches and 700 directions).
+PRESCREEN_CHUNK = 256
 #: Half-width of the band around a prescreen threshold inside which :func:`prescreen` leaves
 #: the sample to :func:`wrench_quality`, relative to the wrench scale (the support check) or
 #: to the largest singular value (the rank checks). The batched products, means and
@@ -200,29 +203,38 @@ def prescreen(rows: list[Optional[FloatArray]],
     for index, row in enumerate(rows):
         if row is not None:
             groups.setdefault(row.shape, []).append(index)
-    for (count, dim), members in groups.items():
+    for (count, dim), indices in groups.items():
         if count < dim + 1 or dim > 8:
             continue
-        stack = np.stack([rows[index] for index in members])               # (S, N, n)
-        scales = np.max(np.linalg.norm(stack, axis=2), axis=1)
-        usable = scales > 0.0
-        units = stack / np.where(usable, scales, 1.0)[:, np.newaxis, np.newaxis]
-        support = np.min(np.max(units @ directions, axis=1), axis=1) + DECISIVE_MARGIN
-        support_out = support < -PRESCREEN_BAND
-        support_in = support > PRESCREEN_BAND
-        singular = np.linalg.svd(units, compute_uv=False)                  # (S, n)
-        top = singular[:, :1]
-        rank_out, rank_in = _rank_checks(singular, top)
-        centred_out, centred_in = _rank_checks(
-            np.linalg.svd(units - units.mean(axis=1, keepdims=True), compute_uv=False), top)
-        out = usable & (support_out | rank_out | centred_out)
-        passed = usable & ~out & support_in & rank_in & centred_in
-        for position, index in enumerate(members):
-            if out[position]:
-                screens[index] = Screen(True, None, float(scales[position]))
-            elif passed[position]:
-                screens[index] = Screen(False, units[position], float(scales[position]))
+        # In chunks: the products with the directions are (S, N, C) arrays.
+        for begin in range(0, len(indices), PRESCREEN_CHUNK):
+            members = indices[begin:begin + PRESCREEN_CHUNK]
+            _prescreen_stack(rows, members, directions, screens)
     return screens
+
+
+def _prescreen_stack(rows: list[Optional[FloatArray]], members: list[int],
+                     directions: FloatArray, screens: list[Optional[Screen]]) -> None:
+    """Run :func:`prescreen`'s checks on the same-shape samples ``members``, filling screens."""
+    stack = np.stack([rows[index] for index in members])                   # (S, N, n)
+    scales = np.max(np.linalg.norm(stack, axis=2), axis=1)
+    usable = scales > 0.0
+    units = stack / np.where(usable, scales, 1.0)[:, np.newaxis, np.newaxis]
+    support = np.min(np.max(units @ directions, axis=1), axis=1) + DECISIVE_MARGIN
+    support_out = support < -PRESCREEN_BAND
+    support_in = support > PRESCREEN_BAND
+    singular = np.linalg.svd(units, compute_uv=False)                      # (S, n)
+    top = singular[:, :1]
+    rank_out, rank_in = _rank_checks(singular, top)
+    centred_out, centred_in = _rank_checks(
+        np.linalg.svd(units - units.mean(axis=1, keepdims=True), compute_uv=False), top)
+    out = usable & (support_out | rank_out | centred_out)
+    passed = usable & ~out & support_in & rank_in & centred_in
+    for position, index in enumerate(members):
+        if out[position]:
+            screens[index] = Screen(True, None, float(scales[position]))
+        elif passed[position]:
+            screens[index] = Screen(False, units[position], float(scales[position]))
 
 
 def _rank_checks(singular: FloatArray, top: FloatArray) -> tuple[BoolArray, BoolArray]:
