@@ -209,7 +209,7 @@ def _decide_one(unit: np.ndarray, distinct: float, copies: float, margin: float,
         if upper * distinct * copies / size <= upper_limit:
             return NOT_IN_CLOSURE, max(upper * distinct * copies / size, 0.0)
     exact_set = threshold > 0.0 and distinct == size and copies == 1.0
-    if exact_set and _rigorous_upper(unit, full, dual) < threshold - _NEAR_GAP:
+    if exact_set and _rigorous_upper(full, dual, lowest_slack) < threshold - _NEAR_GAP:
         # The dual point's plain value is the optimum to roundoff (the optimal basis's).
         plain = (dual[dim] + raise_by) / t_row if t_row > 0.0 else 0.0
         return NOT_IN_CLOSURE, min(max(plain, 0.0), threshold)
@@ -268,27 +268,22 @@ _ROUNDING = 1e-15
 
 
 @numba.njit(**_JIT)
-def _rigorous_upper(unit: np.ndarray, full: np.ndarray, dual: np.ndarray) -> float:
+def _rigorous_upper(full: np.ndarray, dual: np.ndarray, lowest: float) -> float:
     """
     Return an upper bound on the LP optimum t* from a dual point, rounding included.
 
     Any (u, c) with ``w_j . u + c >= 0`` for all j and ``T = mean . u + c > 0`` gives
-    ``t* <= c / T`` (weak duality, after dividing by T). ``c`` is raised by the largest
-    computed violation plus the rounding allowance of the dot products, and ``T`` lowered by
-    it, so the inequalities hold for the exact values. 2.0 (no bound) when T is not positive.
+    ``t* <= c / T`` (weak duality, after dividing by T). ``lowest`` is the smallest computed
+    ``w_j . u + c``; ``c`` is raised by its violation plus the rounding allowance of the dot
+    products, and ``T`` lowered by it, so the inequalities hold for the exact values. 2.0 (no
+    bound) when T is not positive.
     """
-    size, dim = unit.shape
+    dim = dual.shape[0] - 1
     weight = 0.0
     for d in range(dim):
         weight += abs(dual[d])
     # Every |w_jd| and |mean_d| is at most 1 (rows of norm at most 1).
     allowance = _ROUNDING * (dim + 2) * (weight + abs(dual[dim]))
-    lowest = np.inf
-    for j in range(size):
-        dot = dual[dim]
-        for d in range(dim):
-            dot += unit[j, d] * dual[d]
-        lowest = min(lowest, dot)
     constant = dual[dim] + max(0.0, -lowest) + 2.0 * allowance
     t_row = constant
     for d in range(dim):
