@@ -32,6 +32,9 @@ def compiled_wrench_hull():
     from grasp_planner.core import _fast_hull
 
     _fast_hull.KERNELS.wait()
+    # The search's compiled refinement loads next on the same thread: tests of the search
+    # then run the compiled path, whose oracle test/test_core_search.py checks it against.
+    _fast_hull.KERNELS.wait_search()
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ import itertools
 import math
 
 from grasp_factories import random_grasp, ring_candidates, tripod
+from grasp_planner.core import _fast_hull
 from grasp_planner.core import (
     Contact,
     ContactModel,
@@ -398,7 +399,8 @@ def test_bounds_hold_against_the_exact_metrics(dim, model, fingers, seed):
     scales = search_bounds.wrench_scales(stacked)
     refined = search_bounds.refine_bounds(stacked, starts, scales, np.full(len(combos), -np.inf))
     volumes = search_bounds.volume_bounds(stacked)
-    assert np.all(refined <= bounds)
+    # The supports at the starts are summed again (by the kernel, in another order).
+    assert np.all(refined <= bounds + 1e-14 * scales)
     certified = 0
     for row, combo in enumerate(combos):
         quality = evaluate_grasp(Grasp([candidates[i] for i in combo], center, 2.0), 4)
@@ -432,6 +434,109 @@ def test_direction_masks_pass_exactly_the_rows_whose_fixed_bound_reaches_the_lev
     assert np.all(bounds[~masks.passing(combos, level, False)] < level)
     norms = np.linalg.norm(context.blocks, axis=2).max(axis=1)
     assert masks.smallest_scale == norms.min() and masks.largest_scale == norms.max()
+
+
+# The compiled bounds (grasp_planner.core._search_kernel) against their numpy oracles.
+
+KERNEL_CASES = [(3, HARD, 3, 60), (3, SOFT, 2, 61), (2, HARD, 3, 62), (3, HARD, 4, 63),
+                (3, 'mixed', 3, 64), (2, HARD, 2, 65)]
+
+
+def kernel_case(dim, model, fingers, seed, count=12):
+    """Return (candidates, center, context, combos, stacked, scales) of a random case."""
+    if model == 'mixed':
+        candidates, center = mixed_candidates(count, seed)
+    else:
+        candidates, center = random_candidates(count, seed, dim, model)
+    context = search_bounds.wrench_blocks(candidates, center, 4, 2.0)
+    combos = np.array(list(itertools.combinations(range(count), fingers)))
+    stacked = context.gather(combos)
+    return candidates, center, context, combos, stacked, search_bounds.wrench_scales(stacked)
+
+
+def compiled():
+    """Return the search kernel module (conftest waits for it to load)."""
+    kernel = _fast_hull.KERNELS.search()
+    assert kernel is not None, _fast_hull.KERNELS.search_error
+    return kernel
+
+
+@pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
+def test_compiled_initial_bounds_are_the_oracles(dim, model, fingers, seed):
+    _, _, context, combos, _, scales = kernel_case(dim, model, fingers, seed)
+    assert _fast_hull.KERNELS.search() is not None
+    for starts in (0, 1, 3):
+        bounds, directions = search_bounds.initial_bounds(context, combos, starts)
+        oracle, oracle_directions = search_bounds.initial_bounds_oracle(context, combos, starts)
+        # The same table entries; only the pair supports on the other members are sums in
+        # another order.
+        np.testing.assert_allclose(bounds, oracle, rtol=0.0, atol=1e-14 * scales.max())
+        assert directions.shape == oracle_directions.shape
+        if starts:
+            # The starts are the directions of the smallest values, best first: each one's
+            # support is the oracle's value there (numpy may order exact ties otherwise).
+            support = np.max(np.einsum('cpn,csn->csp', context.gather(combos),
+                                       directions), axis=2)
+            oracle_support = np.max(np.einsum('cpn,csn->csp', context.gather(combos),
+                                              oracle_directions), axis=2)
+            np.testing.assert_allclose(support, oracle_support, rtol=0.0,
+                                       atol=1e-14 * scales.max())
+            np.testing.assert_allclose(support[:, 0], bounds, rtol=0.0,
+                                       atol=1e-14 * scales.max())
+            assert np.all(np.diff(support, axis=1) >= -1e-14 * scales.max())
+
+
+@pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
+@pytest.mark.parametrize('temperature, steps', [(0.03, 1), (0.001, 1), (0.006, 2)])
+def test_compiled_newton_steps_are_the_oracles(monkeypatch, dim, model, fingers, seed,
+                                               temperature, steps):
+    # A step or two, from the same starts: the compiled iteration (tangent-space curvature,
+    # Cholesky or Jacobi) must give the oracle's iterates to roundoff. A wrong formula shows
+    # here on most rows; only a trial within roundoff of being rejected may branch.
+    _, _, context, combos, stacked, scales = kernel_case(dim, model, fingers, seed)
+    _, starts = search_bounds.initial_bounds_oracle(context, combos, 3)
+    free = np.full(len(combos), -np.inf)
+    monkeypatch.setattr(search_bounds, 'TEMPERATURES', (temperature,))
+    monkeypatch.setattr(search_bounds, 'NEWTON_STEPS', steps)
+    oracle = search_bounds.refine_bounds_oracle(stacked, starts, scales, free)
+    mine = compiled().refine(np.ascontiguousarray(stacked), np.ascontiguousarray(starts),
+                             scales, free, np.array([temperature]), steps)
+    close = np.abs(mine - oracle) <= 1e-12 * scales
+    assert np.mean(close) >= 0.99, np.max(np.abs(mine - oracle) / scales)
+
+
+@pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
+def test_compiled_refinement_agrees_with_the_oracle_and_bounds_epsilon(dim, model, fingers,
+                                                                       seed):
+    candidates, center, context, combos, stacked, scales = kernel_case(dim, model, fingers,
+                                                                       seed)
+    bounds, starts = search_bounds.initial_bounds(context, combos, 3)
+    free = np.full(len(combos), -np.inf)
+    mine = search_bounds.refine_bounds(stacked, starts, scales, free)
+    oracle = search_bounds.refine_bounds_oracle(stacked, starts, scales, free)
+    # 18 steps amplify roundoff where a trial is accepted by a hair (the step tests above
+    # check the iterates themselves): the oracle with its starts moved by an ulp differs
+    # from itself by more than 1e-9 R on up to 5 % of these rows, and the compiled one from
+    # it on 1 to 14 % (the most on the planar pairs, four wrenches with flat stretches).
+    assert np.mean(np.abs(mine - oracle) <= 1e-9 * scales) >= 0.8
+    assert np.all(mine <= bounds + 1e-14 * scales)
+    for row, combo in enumerate(combos):
+        quality = evaluate_grasp(Grasp([candidates[i] for i in combo], center, 2.0), 4)
+        assert quality.epsilon <= max(mine[row], 0.0) + 1e-12
+
+
+def test_the_search_answers_the_same_without_its_compiled_bounds(monkeypatch):
+    candidates, center = random_candidates(16, 66)
+    with_kernel = search_with_stats(candidates, fingers=3, center_of_mass=center,
+                                    torque_scale=2.0, cone_edges=4, max_grasps=6)
+    monkeypatch.setattr(_fast_hull.KERNELS, 'search', lambda: None)
+    without = search_with_stats(candidates, fingers=3, center_of_mass=center,
+                                torque_scale=2.0, cone_edges=4, max_grasps=6)
+    assert [r.contact_indices for r in with_kernel.ranked_grasps] == [
+        r.contact_indices for r in without.ranked_grasps]
+    assert [r.score for r in with_kernel.ranked_grasps] == [
+        r.score for r in without.ranked_grasps]
+    assert with_kernel.outcome.stats.combinations == without.outcome.stats.combinations
 
 
 def test_refinement_stops_at_the_floor_and_stays_a_valid_bound():

@@ -81,7 +81,7 @@ MODULES = {
 #: planner is its module and the planning modules it was split into (its inputs, the pipeline,
 #: the ranking cache, the result types, the worker); likewise the core modules that were split
 #: along their seams (the force problem and its backends, the kernel's cones, the search's
-#: bounds, the robust samples and draws, the bandit's state file).
+#: bounds and their kernel, the robust samples and draws, the bandit's state file).
 MODULE_GROUPS = {
     'grasp_planner/core/forces.py': ('grasp_planner/core/forces.py',
                                      'grasp_planner/core/_force_problem.py',
@@ -100,7 +100,8 @@ MODULE_GROUPS = {
                                            'grasp_planner/core/_hull_linalg.py',
                                            'grasp_planner/core/_closure_lp.py'),
     'grasp_planner/core/search_fast.py': ('grasp_planner/core/search_fast.py',
-                                          'grasp_planner/core/search_bounds.py'),
+                                          'grasp_planner/core/search_bounds.py',
+                                          'grasp_planner/core/_search_kernel.py'),
     'grasp_planner/core/robust.py': ('grasp_planner/core/robust.py',
                                      'grasp_planner/core/_robust_sample.py',
                                      'grasp_planner/core/_perturb.py'),
@@ -135,7 +136,8 @@ ROS_MODULES = ('grasp_planner/planning/planner.py', 'grasp_planner/ros/node.py',
 #: Modules whose functions numba compiles.
 JIT_MODULES = ('grasp_planner/core/_socp_ipm.py', 'grasp_planner/core/_socp_cones.py',
                'grasp_planner/core/_hull_kernel.py', 'grasp_planner/core/_hull_build.py',
-               'grasp_planner/core/_hull_linalg.py', 'grasp_planner/core/_closure_lp.py')
+               'grasp_planner/core/_hull_linalg.py', 'grasp_planner/core/_closure_lp.py',
+               'grasp_planner/core/_search_kernel.py')
 #: Files of a package folder that are not mutated (type aliases, exception classes).
 SKIP_FILES = ('_typing.py', 'errors.py', '__init__.py')
 #: Mutants per module (a package folder shares its budget among its files by size): about

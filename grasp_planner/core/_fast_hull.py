@@ -25,7 +25,9 @@ disk, loaded on a background thread that the first evaluation (or
 1 s from the cache, about 20 s when it compiles them (once per installation and change of the
 kernels). Until then, and for good when numba cannot load them, every call takes the oracle
 path, whose answers agree to roundoff (``num_facets`` is qhull's count then, and a tie between
-facets may pick another weakest direction).
+facets may pick another weakest direction). The same thread then loads the search's compiled
+bound refinement (:mod:`grasp_planner.core._search_kernel`, :meth:`_Kernels.search`), whose
+oracle is the numpy refinement of :mod:`grasp_planner.core.search_bounds`.
 """
 
 from __future__ import annotations
@@ -94,7 +96,10 @@ class _Kernels:
         self._thread: Optional[threading.Thread] = None
         self._hull: Any = None
         self._lp: Any = None
+        self._search: Any = None
+        self._search_ready = threading.Event()
         self.error: Optional[BaseException] = None
+        self.search_error: Optional[BaseException] = None
         self.fallbacks: dict[str, int] = {}
 
     def get(self) -> tuple[Any, Any]:
@@ -104,10 +109,22 @@ class _Kernels:
         self.start()
         return None, None
 
+    def search(self) -> Any:
+        """Return the search's refinement kernel module, or None until it loads."""
+        if self._search_ready.is_set():
+            return self._search
+        self.start()
+        return None
+
     def wait(self, timeout: Optional[float] = None) -> bool:
         """Start loading if needed and wait for it; True when the kernels are usable."""
         self.start()
         return self._ready.wait(timeout) and self._hull is not None
+
+    def wait_search(self, timeout: Optional[float] = None) -> bool:
+        """Start loading if needed and wait for the search kernel; True when it is usable."""
+        self.start()
+        return self._search_ready.wait(timeout) and self._search is not None
 
     def start(self) -> None:
         """Start loading the kernels on their thread (once per process)."""
@@ -133,6 +150,22 @@ class _Kernels:
             self.error = error
         finally:
             self._ready.set()
+        try:
+            from grasp_planner.core import _search_kernel
+
+            # One call each, with the argument types the search passes, compiles (or loads)
+            # every function they reach.
+            blocks = np.vstack([np.eye(6), -np.eye(6)]).reshape(3, 4, 6)
+            _search_kernel.refine(blocks.reshape(1, 12, 6), np.ones((1, 1, 6)), np.ones(1),
+                                  np.full(1, -1.0), np.array([0.03, 0.001]), 2)
+            _search_kernel.initial_bounds(np.ones((3, 2)), np.ones((3, 3)),
+                                          np.ones((3, 3, 2)), np.ones((3, 3, 6)), blocks,
+                                          np.array([[0, 1, 2]], dtype=np.intp), 1)
+            self._search = _search_kernel
+        except Exception as error:  # noqa: B902 - numba and its compiler raise anything
+            self.search_error = error
+        finally:
+            self._search_ready.set()
 
     def count(self, reason: str) -> None:
         """Count one fallback to the oracle path."""
@@ -149,14 +182,16 @@ def oracle_path() -> Iterator[None]:
     """
     Make evaluate_wrenches take the qhull and HiGHS path inside the block (benchmarks, tests).
 
-    Not thread-safe: it swaps the kernels of the process for none while the block runs.
+    The search's bound refinement takes its numpy code there too. Not thread-safe: it swaps
+    the kernels of the process for none while the block runs.
     """
-    saved = KERNELS.get
+    saved = KERNELS.get, KERNELS.search
     KERNELS.get = lambda: (None, None)  # type: ignore[method-assign]
+    KERNELS.search = lambda: None  # type: ignore[method-assign]
     try:
         yield
     finally:
-        KERNELS.get = saved  # type: ignore[method-assign]
+        KERNELS.get, KERNELS.search = saved  # type: ignore[method-assign]
 
 
 @functools.lru_cache(maxsize=64)

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import itertools
 from typing import Optional, Sequence
 
+from grasp_planner.core._fast_hull import KERNELS
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Contact
 from grasp_planner.core.wrench import contact_primitive_wrenches
@@ -245,6 +246,32 @@ def initial_bounds(context: WrenchBlocks, combos: IntArray,
     """
     Return epsilon upper bounds from the fixed and the combination-specific directions.
 
+    :func:`initial_bounds_oracle`, compiled
+    (:func:`grasp_planner.core._search_kernel.initial_bounds`) once its kernel has loaded: the
+    same values (maxima and minima of the same table entries; the pair directions' supports on
+    the other members are dot products summed in another order, so they agree to roundoff),
+    and the best directions chosen by (value, column) where numpy's sort may order ties
+    otherwise. Parameters and returns as :func:`initial_bounds_oracle`.
+    """
+    kernel = KERNELS.search()
+    if kernel is None or combos.shape[0] == 0:
+        return initial_bounds_oracle(context, combos, starts)
+    fingers = combos.shape[1]
+    bounds, order = kernel.initial_bounds(
+        context.support, context.opposing_support, context.pair_support,
+        context.pair_directions, context.blocks,
+        np.ascontiguousarray(combos, dtype=np.intp), int(max(starts, 0)))
+    if starts <= 0:
+        return bounds, np.empty((combos.shape[0], 0, context.wrench_dim))
+    pairs = list(itertools.combinations(range(fingers), 2))
+    return bounds, _directions_of(context, combos, pairs, order)
+
+
+def initial_bounds_oracle(context: WrenchBlocks, combos: IntArray,
+                          starts: int = 0) -> tuple[FloatArray, FloatArray]:
+    """
+    Return epsilon upper bounds from the fixed and the combination-specific directions (numpy).
+
     Per combination the directions are the fixed ones, the ``k`` directions opposing a
     member's mean wrench, and both signs of the ``k (k - 1) / 2`` pair directions; the supports
     come from the precomputed tables, except those of the pair directions on the other
@@ -326,6 +353,31 @@ def refine_bounds(stacked: FloatArray, starts: FloatArray, scales: FloatArray,
     """
     Lower epsilon upper bounds by minimizing ``H_S`` locally on the unit sphere.
 
+    The iteration of :func:`refine_bounds_oracle`, compiled
+    (:func:`grasp_planner.core._search_kernel.refine`: one combination at a time, the same
+    mathematics in another order of operations) once its kernel has loaded, the numpy code
+    until then. Both return ``H_S`` at unit directions, so valid bounds; they agree to roundoff
+    except where the iteration branches on values within roundoff, and the search's answer is
+    the same with either (its exact evaluations decide it).
+
+    Parameters and returns as :func:`refine_bounds_oracle`.
+    """
+    kernel = KERNELS.search()
+    if kernel is None:
+        return refine_bounds_oracle(stacked, starts, scales, floor)
+    return np.asarray(kernel.refine(np.ascontiguousarray(stacked, dtype=np.float64),
+                                    np.ascontiguousarray(starts, dtype=np.float64),
+                                    np.ascontiguousarray(scales, dtype=np.float64),
+                                    np.ascontiguousarray(floor, dtype=np.float64),
+                                    np.array(TEMPERATURES, dtype=np.float64), NEWTON_STEPS),
+                      dtype=np.float64)
+
+
+def refine_bounds_oracle(stacked: FloatArray, starts: FloatArray, scales: FloatArray,
+                         floor: FloatArray) -> FloatArray:
+    """
+    Lower epsilon upper bounds by minimizing ``H_S`` locally on the unit sphere (numpy).
+
     Riemannian Newton steps (saddle-free: absolute eigenvalues, a trust radius) on the
     log-sum-exp smoothing ``tau log sum_j exp(u . w_j / tau)`` for decreasing temperatures
     ``tau``; the exact ``H_S`` is evaluated at every iterate and the smallest value kept, so
@@ -346,7 +398,8 @@ def refine_bounds(stacked: FloatArray, starts: FloatArray, scales: FloatArray,
     Returns
     -------
     (C,) float
-        Bounds ``<=`` the smallest support value at the starts.
+        Bounds ``<=`` the smallest support value at the starts (to roundoff when compiled:
+        the kernel sums those supports again, in its own order).
 
     """
     rows, count, dim = starts.shape
