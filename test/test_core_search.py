@@ -487,6 +487,35 @@ def test_compiled_initial_bounds_are_the_oracles(dim, model, fingers, seed):
 
 
 @pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
+def test_compiled_pair_directions_are_the_oracles(dim, model, fingers, seed):
+    _, _, context, _, _, _ = kernel_case(dim, model, fingers, seed)
+    blocks = context.blocks
+    first, second = np.triu_indices(blocks.shape[0], k=1)
+    oracle, oracle_support = search_bounds.pair_directions_oracle(blocks, first, second)
+    mine, support = compiled().pair_directions(blocks, first.astype(np.intp),
+                                               second.astype(np.intp))
+    np.testing.assert_allclose(np.linalg.norm(mine, axis=1), 1.0, rtol=0.0, atol=1e-15)
+    stacked = np.concatenate([blocks[first], blocks[second]], axis=1)
+    values = np.einsum('cpn,cn->cp', stacked, mine)
+    np.testing.assert_allclose(support, np.column_stack([values.max(axis=1),
+                                                         (-values).max(axis=1)]),
+                               rtol=0.0, atol=1e-15)
+    # An SVD's vector has an arbitrary sign; where the smallest singular value is simple
+    # the vector is unique up to it, and so are the supports (swapped with the sign).
+    sign = np.where(np.sum(mine * oracle, axis=1) >= 0.0, 1.0, -1.0)
+    singular = np.linalg.svd(stacked, compute_uv=False)
+    simple = singular[:, -2] - singular[:, -1] > 1e-6
+    assert np.mean(simple) > 0.5
+    np.testing.assert_allclose((sign[:, None] * mine)[simple], oracle[simple], rtol=0.0,
+                               atol=1e-12)
+    aligned = np.where(sign[:, None] > 0.0, support, support[:, ::-1])
+    np.testing.assert_allclose(aligned[simple], oracle_support[simple], rtol=0.0, atol=1e-12)
+    # Two 3D hard fingers leave the moment about their line free: both find it to roundoff.
+    if dim == 3 and model == HARD:
+        assert np.all(np.abs(support) <= 1e-15)
+
+
+@pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
 @pytest.mark.parametrize('temperature, steps', [(0.03, 1), (0.001, 1), (0.006, 2)])
 def test_compiled_newton_steps_are_the_oracles(monkeypatch, dim, model, fingers, seed,
                                                temperature, steps):

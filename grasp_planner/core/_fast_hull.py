@@ -161,6 +161,8 @@ class _Kernels:
             _search_kernel.initial_bounds(np.ones((3, 2)), np.ones((3, 3)),
                                           np.ones((3, 3, 2)), np.ones((3, 3, 6)), blocks,
                                           np.array([[0, 1, 2]], dtype=np.intp), 1)
+            _search_kernel.pair_directions(blocks, np.zeros(1, dtype=np.intp),
+                                           np.ones(1, dtype=np.intp))
             self._search = _search_kernel
         except Exception as error:  # noqa: B902 - numba and its compiler raise anything
             self.search_error = error

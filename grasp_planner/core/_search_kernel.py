@@ -432,3 +432,109 @@ def initial_bounds(support: np.ndarray, opposing_support: np.ndarray,
                     pick = j
             order[row, s] = pick
     return bounds, order
+
+
+@numba.njit(**_JIT)
+def pair_directions(blocks: np.ndarray, first: np.ndarray,
+                    second: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return each pair's least-singular right vector and its supports on it and its opposite.
+
+    :func:`grasp_planner.core.search_bounds.pair_directions_oracle` (numpy's SVD of the
+    stacked blocks) by one-sided Jacobi rotations (Hestenes): the columns of ``A V`` are
+    orthogonalized pairwise until every pair is orthogonal to roundoff; the column of least
+    norm is ``sigma_min u`` and its column of ``V`` the vector. One-sided Jacobi finds a
+    singular value of zero to roundoff of the largest, so the vector of two 3D hard fingers
+    (the moment about the line through them) is as orthogonal to both blocks as numpy's.
+
+    Parameters
+    ----------
+    blocks : (N, M, n) float
+        The candidates' padded wrench blocks.
+    first, second : (C,) int
+        The pairs.
+
+    Returns
+    -------
+    directions : (C, n) float
+        Unit vectors (the sign is arbitrary, as an SVD's).
+    support : (C, 2) float
+        The largest value of ``w . u`` and of ``-w . u`` over both blocks.
+
+    """
+    count = first.shape[0]
+    padded, dim = blocks.shape[1], blocks.shape[2]
+    rows = 2 * padded
+    directions = np.empty((count, dim))
+    support = np.empty((count, 2))
+    matrix = np.empty((rows, dim))
+    vectors = np.empty((dim, dim))
+    for pair in range(count):
+        for j in range(padded):
+            for i in range(dim):
+                matrix[j, i] = blocks[first[pair], j, i]
+                matrix[padded + j, i] = blocks[second[pair], j, i]
+        vectors[:, :] = 0.0
+        for i in range(dim):
+            vectors[i, i] = 1.0
+        for _ in range(_MAX_SWEEPS):
+            rotated = False
+            for p in range(dim):
+                for q in range(p + 1, dim):
+                    alpha = 0.0
+                    beta = 0.0
+                    gamma = 0.0
+                    for j in range(rows):
+                        alpha += matrix[j, p] * matrix[j, p]
+                        beta += matrix[j, q] * matrix[j, q]
+                        gamma += matrix[j, p] * matrix[j, q]
+                    if not abs(gamma) > 1e-15 * np.sqrt(alpha * beta):
+                        continue
+                    rotated = True
+                    zeta = (beta - alpha) / (2.0 * gamma)
+                    tangent = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                    if zeta < 0.0:
+                        tangent = -tangent
+                    cosine = 1.0 / np.sqrt(1.0 + tangent * tangent)
+                    sine = cosine * tangent
+                    for j in range(rows):
+                        jp = matrix[j, p]
+                        jq = matrix[j, q]
+                        matrix[j, p] = cosine * jp - sine * jq
+                        matrix[j, q] = sine * jp + cosine * jq
+                    for j in range(dim):
+                        jp = vectors[j, p]
+                        jq = vectors[j, q]
+                        vectors[j, p] = cosine * jp - sine * jq
+                        vectors[j, q] = sine * jp + cosine * jq
+            if not rotated:
+                break
+        least = 0
+        smallest = np.inf
+        for i in range(dim):
+            norm = 0.0
+            for j in range(rows):
+                norm += matrix[j, i] * matrix[j, i]
+            if norm < smallest:
+                smallest = norm
+                least = i
+        length = 0.0
+        for i in range(dim):
+            length += vectors[i, least] * vectors[i, least]
+        length = np.sqrt(length)
+        for i in range(dim):
+            directions[pair, i] = vectors[i, least] / length
+        plus = -np.inf
+        minus = -np.inf
+        for block in (first[pair], second[pair]):
+            for j in range(padded):
+                value = 0.0
+                for i in range(dim):
+                    value += blocks[block, j, i] * directions[pair, i]
+                if value > plus:
+                    plus = value
+                if -value > minus:
+                    minus = -value
+        support[pair, 0] = plus
+        support[pair, 1] = minus
+    return directions, support

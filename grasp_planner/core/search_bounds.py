@@ -172,21 +172,40 @@ def _pair_directions(blocks: FloatArray) -> tuple[FloatArray, FloatArray]:
     directions = np.zeros((count, count, dim))
     support = np.zeros((count, count, 2))
     first, second = np.triu_indices(count, k=1)
+    kernel = KERNELS.search()
     for start in range(0, first.shape[0], CHUNK_ROWS):
         a = first[start:start + CHUNK_ROWS]
         b = second[start:start + CHUNK_ROWS]
-        stacked = np.concatenate([blocks[a], blocks[b]], axis=1)
-        # The right singular vector of the smallest singular value: the direction on which
-        # both blocks have the smallest components (exactly zero when they leave one free).
-        _, _, right = np.linalg.svd(stacked, full_matrices=True)
-        vector = right[:, -1, :]
-        values = np.einsum('cpn,cn->cp', stacked, vector)
-        both = np.column_stack([np.max(values, axis=1), np.max(-values, axis=1)])
+        if kernel is None:
+            vector, both = pair_directions_oracle(blocks, a, b)
+        else:
+            vector, both = kernel.pair_directions(np.ascontiguousarray(blocks, np.float64),
+                                                  np.ascontiguousarray(a, np.intp),
+                                                  np.ascontiguousarray(b, np.intp))
         directions[a, b] = vector
         directions[b, a] = vector
         support[a, b] = both
         support[b, a] = both
     return directions, support
+
+
+def pair_directions_oracle(blocks: FloatArray, first: IntArray,
+                           second: IntArray) -> tuple[FloatArray, FloatArray]:
+    """
+    Return the pairs' least-singular right vectors (C, n) and their supports (C, 2) (numpy).
+
+    The right singular vector of the smallest singular value of the stacked blocks: the
+    direction on which both blocks have the smallest components (exactly zero when they
+    leave one free). The compiled path (:func:`grasp_planner.core._search_kernel.
+    pair_directions`, one-sided Jacobi) finds the same vector up to sign and roundoff where
+    the smallest singular value is simple.
+    """
+    stacked = np.concatenate([blocks[first], blocks[second]], axis=1)
+    _, _, right = np.linalg.svd(stacked, full_matrices=True)
+    vector = right[:, -1, :]
+    values = np.einsum('cpn,cn->cp', stacked, vector)
+    both = np.column_stack([np.max(values, axis=1), np.max(-values, axis=1)])
+    return vector, both
 
 
 class DirectionMasks:
