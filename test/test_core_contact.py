@@ -397,3 +397,24 @@ def test_grasp_map_uses_physical_torques():
     column = grasp_map(grasp)[:, 0]
     np.testing.assert_allclose(column[:3], contact.tangent)
     np.testing.assert_allclose(column[3:], np.cross(contact.position, contact.tangent))
+
+
+def test_the_contact_frame_is_numpys_bit_for_bit():
+    # Contact builds its frame with its own 3-vector cross product and norms (numpy's
+    # functions cost more than the arithmetic): the same numbers as np.cross and
+    # np.linalg.norm, on vectors of every scale.
+    rng = np.random.default_rng(5)
+    first = rng.normal(size=(5000, 3)) * 10.0 ** rng.integers(-12, 12, size=(5000, 1))
+    second = rng.normal(size=(5000, 3))
+    mine = np.array([contact_module.cross3(a, b) for a, b in zip(first, second)])
+    np.testing.assert_array_equal(mine, np.cross(first, second))
+    for position, normal in zip(rng.uniform(-1.0, 1.0, (300, 3)), rng.normal(size=(300, 3))):
+        contact = Contact(position, normal, 0.5)
+        unit = normal / np.linalg.norm(normal)
+        np.testing.assert_array_equal(contact.normal, unit)
+        np.testing.assert_array_equal(contact.rotation[:, 1],
+                                      np.cross(contact.normal, contact.tangent))
+        given = Contact(position, normal, 0.5, tangent=normal + rng.normal(size=3))
+        projected = given.tangent  # unit and orthogonal to the normal
+        np.testing.assert_allclose(projected @ given.normal, 0.0, atol=1e-14)
+        np.testing.assert_allclose(np.linalg.norm(projected), 1.0, rtol=1e-15)

@@ -7,6 +7,7 @@ Conventions are stated once in :mod:`grasp_planner.core` (and docs/core.md).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
 from typing import Optional, Sequence, Union
 
 from grasp_planner.core._checks import check_choice, check_number
@@ -32,13 +33,27 @@ def _frozen_vector(value: ArrayLike, name: str, sizes: Sequence[int] = (2, 3),
     if array.shape[0] not in sizes:
         raise InvalidInputError(
             f'{name} must have {" or ".join(map(str, sizes))} components, got {array.shape[0]}')
-    if not np.all(np.isfinite(array)):
+    # Array methods rather than numpy's functions: the same values without their dispatch
+    # (a Contact is built per candidate and per plan).
+    if not np.isfinite(array).all():
         raise InvalidInputError(f'{name} must be finite, got {array.tolist()}')
-    if limit is not None and float(np.max(np.abs(array))) > limit:
+    if limit is not None and float(np.abs(array).max()) > limit:
         raise InvalidInputError(f'{name} must have coordinates within +-{limit:g} m, got '
                                 f'{array.tolist()}')
     array.setflags(write=False)
     return array
+
+
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """
+    Return the cross product of two 3-vectors: ``np.cross(a, b)``, bit for bit.
+
+    The same products and differences as numpy's, without its axis handling, which costs
+    more than the arithmetic for a single pair of vectors.
+    """
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def default_tangent(normal: FloatArray) -> FloatArray:
@@ -102,7 +117,7 @@ class Contact:
         if normal.shape != position.shape:
             raise InvalidInputError(
                 f'normal has {normal.shape[0]} components but position has {position.shape[0]}')
-        length = float(np.linalg.norm(normal))
+        length = math.sqrt(float(normal.dot(normal)))  # np.linalg.norm, bit for bit
         if length < ZERO_LENGTH:
             raise InvalidInputError('normal must be non-zero')
         normal /= length
@@ -124,11 +139,11 @@ class Contact:
             else:
                 given = _frozen_vector(self.tangent, 'tangent', sizes=(3,))
                 projected = given - float(given @ normal) * normal
-                norm = float(np.linalg.norm(projected))
-                if norm < 1e-9 * max(1.0, float(np.linalg.norm(given))):
+                norm = math.sqrt(float(projected.dot(projected)))
+                if norm < 1e-9 * max(1.0, math.sqrt(float(given.dot(given)))):
                     raise InvalidInputError('tangent must not be parallel to the normal')
                 tangent = projected / norm
-            rotation = np.column_stack([tangent, np.cross(normal, tangent), normal])
+            rotation = np.column_stack([tangent, cross3(normal, tangent), normal])
         tangent.setflags(write=False)
         rotation.setflags(write=False)
         for name, value in (('position', position), ('normal', normal), ('friction', friction),
