@@ -31,7 +31,10 @@ def rank_color(rank: int, count: int, alpha: float = 1.0) -> ColorRGBA:
 
 
 def _points(array: FloatArray) -> list[Point]:
-    return [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in np.asarray(array)]
+    # tolist() gives the same Python floats as float() of each element, at a fraction of the
+    # cost of iterating numpy rows (a MarkerArray of ten grasps has about 2,000 points).
+    rows = np.asarray(array, dtype=np.float64).reshape(-1, 3).tolist()
+    return [Point(x=x, y=y, z=z) for x, y, z in rows]
 
 
 def _marker(header: Header, namespace: str, marker_id: int, marker_type: int,
@@ -75,6 +78,27 @@ def cone_triangles(apex: FloatArray, rotation: FloatArray, friction: float, leng
     sides = np.stack([apexes, ring, following], axis=1)
     base = np.stack([centers, following, ring], axis=1)
     return np.concatenate([sides, base]).reshape(-1, 3)
+
+
+def _cone_points(apex: FloatArray, rotation: FloatArray, friction: float, length: float,
+                 segments: int) -> list[Point]:
+    """
+    Return the points of :func:`cone_triangles` as messages, one per distinct vertex.
+
+    The triangles share their vertices (the apex, the base centre and the ring), so the list
+    repeats ``segments + 2`` Point messages instead of building ``6 segments`` of them: the
+    same values, in the same order.
+    """
+    triangles = cone_triangles(apex, rotation, friction, length, segments)
+    unique = _points(np.vstack([triangles[0:1], triangles[1::3][:segments],
+                                triangles[3 * segments:3 * segments + 1]]))
+    ring = np.arange(segments)
+    following = np.roll(ring, -1)
+    index = np.concatenate([
+        np.column_stack([np.zeros(segments, dtype=np.intp), 1 + ring, 1 + following]),
+        np.column_stack([np.full(segments, segments + 1), 1 + following, 1 + ring]),
+    ]).reshape(-1)
+    return [unique[i] for i in index.tolist()]
 
 
 def grasp_markers(grasps: Sequence[Any], header: Header, *,
@@ -133,8 +157,8 @@ def grasp_markers(grasps: Sequence[Any], header: Header, *,
             if friction > 0.0:
                 cone = _marker(header, 'cones', cone_id, Marker.TRIANGLE_LIST,
                                (1.0, 1.0, 1.0), translucent)
-                cone.points = _points(cone_triangles(position, rotation, friction, cone_length,
-                                                     cone_segments))
+                cone.points = _cone_points(position, rotation, friction, cone_length,
+                                           cone_segments)
             else:
                 cone = _marker(header, 'cones', cone_id, Marker.LINE_LIST,
                                (0.5 * contact_radius, 0.0, 0.0), translucent)

@@ -762,6 +762,23 @@ def test_cone_triangles_open_outward_with_friction_angle():
     np.testing.assert_allclose(radial, 0.7 * 0.03)
 
 
+def test_cone_markers_are_the_cone_triangles_point_for_point():
+    # The cone markers repeat one Point message per distinct vertex: the values and their
+    # order must be those of cone_triangles.
+    grasps = two_ranked()
+    array = ma.grasp_markers(grasps, header(WORLD), object_transform=object_pose())
+    cones = [m for m in array.markers if m.ns == 'cones']
+    transform = object_pose()
+    contacts = [c for g in grasps for c in g.grasp.contacts]
+    assert len(cones) == len(contacts)
+    for cone, contact in zip(cones, contacts):
+        expected = ma.cone_triangles(transform.apply(contact.position[None])[0],
+                                     transform.rotation @ contact.rotation, contact.friction,
+                                     0.03, 12)
+        points = np.array([[p.x, p.y, p.z] for p in cone.points])
+        np.testing.assert_array_equal(points, expected)
+
+
 def test_diagnostic_array_from_dicts():
     msg = ma.diagnostic_array([
         {'name': 'grasp_planner: inputs', 'level': 'warn', 'message': 'rejections',
