@@ -42,6 +42,7 @@ from typing import Any, Optional
 
 from geometry_msgs.msg import PoseArray, PoseStamped, WrenchStamped
 from grasp_planner.core import Contact, rank_grasps
+from grasp_planner.core._fast_hull import KERNELS
 from grasp_planner.planning.parameters import GraspPlannerParameters
 from grasp_planner.planning.planner import automatic_torque_scale, contacts_with_parameters
 from grasp_planner.ros.node import INPUT_QOS
@@ -364,7 +365,10 @@ def run(quick: bool = False) -> str:
     wrench_seconds = 1.5 if quick else 5.0
     candidate_sets = 3 if quick else 10
     contacts = sphere_candidates(CANDIDATES)
-    # The core search alone, before the node starts.
+    # The core search alone, before the node starts, once its compiled kernels are loaded
+    # (the node loads them at start-up too, and is timed only after its first plan).
+    KERNELS.wait()
+    KERNELS.wait_search()
     alone_contacts = contacts_with_parameters(contacts, GraspPlannerParameters(fingers=FINGERS))
     alone = []
     for _ in range(2 if quick else 3):

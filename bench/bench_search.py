@@ -29,6 +29,7 @@ from typing import Any, Callable, Optional, Sequence, TypeVar
 
 from bench.baselines import exhaustive_epsilon_ranking
 from grasp_planner.core import Contact, load_demo_object, sample_surface_contacts
+from grasp_planner.core._fast_hull import KERNELS
 from grasp_planner.core.search import search_with_stats, SearchResult
 from matplotlib.figure import Figure
 import numpy as np
@@ -256,6 +257,9 @@ def run(quick: bool = False) -> str:
     head = (16, 3, 8) if quick else HEADLINE
     sizes = SIZES[:3] if quick else SIZES
     repeats = 1 if quick else 3
+    # The compiled wrench hull and search bounds (the numpy paths until they load).
+    KERNELS.wait()
+    KERNELS.wait_search()
     lines = [
         '## Grasp search (rank_grasps, pruned and exact)',
         '',
