@@ -544,9 +544,8 @@ def test_compiled_refinement_agrees_with_the_oracle_and_bounds_epsilon(dim, mode
     mine = search_bounds.refine_bounds(stacked, starts, scales, free)
     oracle = search_bounds.refine_bounds_oracle(stacked, starts, scales, free)
     # 18 steps amplify roundoff where a trial is accepted by a hair (the step tests above
-    # check the iterates themselves): the oracle with its starts moved by an ulp differs
-    # from itself by more than 1e-9 R on up to 5 % of these rows, and the compiled one from
-    # it on 1 to 14 % (the most on the planar pairs, four wrenches with flat stretches).
+    # check the iterates themselves), as they do between the oracle and itself with its
+    # starts moved by an ulp; the planar pairs (four wrenches, flat stretches) differ most.
     assert np.mean(np.abs(mine - oracle) <= 1e-9 * scales) >= 0.8
     assert np.all(mine <= bounds + 1e-14 * scales)
     for row, combo in enumerate(combos):
