@@ -26,8 +26,9 @@ disk, loaded on a background thread that the first evaluation (or
 kernels). Until then, and for good when numba cannot load them, every call takes the oracle
 path, whose answers agree to roundoff (``num_facets`` is qhull's count then, and a tie between
 facets may pick another weakest direction). The same thread then loads the search's compiled
-bound refinement (:mod:`grasp_planner.core._search_kernel`, :meth:`_Kernels.search`), whose
-oracle is the numpy refinement of :mod:`grasp_planner.core.search_bounds`.
+bounds (:mod:`grasp_planner.core._search_kernel`, :meth:`_Kernels.search`; about 10 s more
+when it compiles), whose oracles are the numpy bounds of
+:mod:`grasp_planner.core.search_bounds`.
 """
 
 from __future__ import annotations
