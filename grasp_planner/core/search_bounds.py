@@ -81,6 +81,9 @@ class WrenchBlocks:
     pair_support : (N, N, 2) float
         Support of the blocks of a and b together on ``+pair_directions[a, b]`` (``[..., 0]``)
         and on its opposite (``[..., 1]``).
+    scales : (N,) float
+        Each candidate's ``R = max_j ||w_j||``; a combination's is the largest of its
+        members' (:func:`combination_scales`).
 
     """
 
@@ -92,6 +95,7 @@ class WrenchBlocks:
     opposing_support: FloatArray
     pair_directions: FloatArray
     pair_support: FloatArray
+    scales: FloatArray
     wrench_dim: int = field(init=False)
 
     def __post_init__(self) -> None:
@@ -141,7 +145,7 @@ def wrench_blocks(contacts: Sequence[Contact], center_of_mass: FloatArray, cone_
     opposing_support = np.max(np.einsum('cmn,an->acm', blocks, opposing), axis=2)
     pair_directions, pair_support = _pair_directions(blocks)
     return WrenchBlocks(blocks, counts, directions, support, opposing, opposing_support,
-                        pair_directions, pair_support)
+                        pair_directions, pair_support, wrench_scales(blocks))
 
 
 def fixed_directions(dim: int) -> FloatArray:
@@ -254,8 +258,18 @@ def total_counts(context: WrenchBlocks, combos: IntArray) -> IntArray:
     return np.asarray(context.counts[combos].sum(axis=1), dtype=np.intp)
 
 
+def combination_scales(context: WrenchBlocks, combos: IntArray) -> FloatArray:
+    """
+    Return ``R = max_j ||w_j||`` of each combination, ``(C,)``, from its members' scales.
+
+    The same numbers as :func:`wrench_scales` of the gathered wrenches (the square root of
+    the largest of the same dot products), without gathering them.
+    """
+    return np.asarray(np.max(context.scales[combos], axis=1), dtype=np.float64)
+
+
 def wrench_scales(stacked: FloatArray) -> FloatArray:
-    """Return ``R = max_j ||w_j||`` of each stacked combination, ``(C,)``."""
+    """Return ``R = max_j ||w_j||`` of each stacked combination (or candidate), ``(C,)``."""
     return np.asarray(np.sqrt(np.max(np.einsum('cpn,cpn->cp', stacked, stacked), axis=1)),
                       dtype=np.float64)
 

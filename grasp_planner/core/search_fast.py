@@ -22,11 +22,11 @@ from grasp_planner.core.ordering import ranked_order, tie_threshold
 from grasp_planner.core.quality import DEFAULT_TOLERANCES
 from grasp_planner.core.search_bounds import (
     CHUNK_ROWS,
+    combination_scales,
     DirectionMasks,
     initial_bounds,
     refine_bounds,
     total_counts,
-    wrench_scales,
     WrenchBlocks,
 )
 import numpy as np
@@ -333,8 +333,10 @@ def pruned_search(context: WrenchBlocks, chunks: Iterable[IntArray],
         if chunk.shape[0] == 0:
             continue
         bounds, _ = initial_bounds(context, chunk)
-        stacked = context.gather(chunk)
-        scales = wrench_scales(stacked)
+        scales = combination_scales(context, chunk)
+        # A metric whose keys depend on the epsilon bounds alone needs no wrenches here.
+        stacked = (np.empty((chunk.shape[0], 0, dim)) if metric.refines_with_epsilon
+                   else context.gather(chunk))
         keys = _keys(metric, bounds, stacked, scales)
         alive = (bounds > CERTIFICATE_LEVEL * scales) & (keys >= ranking.threshold)
         counters['rejected_initial'] += int(np.count_nonzero(~alive))

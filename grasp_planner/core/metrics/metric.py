@@ -31,8 +31,9 @@ class QualityMetric(abc.ABC):
         True when a larger score is a better grasp; the search ranks by
         :meth:`ranking_value`.
     refines_with_epsilon : bool
-        True when :meth:`pruning_keys` only depends on the epsilon bounds, so the search may
-        recompute the keys when it refines those bounds (and stop refining below the cut).
+        True when :meth:`pruning_keys` only depends on the epsilon bounds (and the scales), so
+        the search may recompute the keys when it refines those bounds (and stop refining
+        below the cut), and may pass them no wrenches (an ``(r, 0, n)`` array).
 
     """
 
