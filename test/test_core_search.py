@@ -487,6 +487,12 @@ def test_compiled_initial_bounds_are_the_oracles(dim, model, fingers, seed):
 
 
 @pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
+def test_combination_scales_are_those_of_the_gathered_wrenches(dim, model, fingers, seed):
+    _, _, context, combos, stacked, scales = kernel_case(dim, model, fingers, seed)
+    np.testing.assert_array_equal(search_bounds.combination_scales(context, combos), scales)
+
+
+@pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
 def test_compiled_pair_directions_are_the_oracles(dim, model, fingers, seed):
     _, _, context, _, _, _ = kernel_case(dim, model, fingers, seed)
     blocks = context.blocks
