@@ -65,6 +65,8 @@ SEQUENCE_FORCE = 1e-3
 #: Target 3: p99 latency of the wrench stream and the node's overhead over the core search.
 TARGET_P99 = 0.010
 TARGET_OVERHEAD = 0.20
+#: Issue 18, target 4: median end to end of a plan at N = 40 [s].
+TARGET_END_TO_END = 0.100
 #: The benchmark's DDS domain (make test uses 1 to 100).
 DOMAIN_ID = 101 + os.getpid() % 100
 #: The node's parameters: 3 fingers, a 0.5 kg object, inputs that do not age during the run.
@@ -461,6 +463,11 @@ def run(quick: bool = False) -> str:
         'Core alone: the search before the node starts. Overheads are against the core search '
         'between the plans. A plan takes longer than the 10 Hz period: the node plans on the '
         'newest set and drops the ones that arrive meanwhile (its one-slot mailbox).',
+        '',
+        f'Issue 18, target 4 at N = {CANDIDATES} (end to end at most '
+        f'{TARGET_END_TO_END * ms:.0f} ms median): {search["end_to_end"] * ms:.0f} ms: '
+        f'**{"met" if search["end_to_end"] <= TARGET_END_TO_END else "NOT met"}**. Its N = 200 '
+        "part is the search section's scaling table (the core search alone, on the bottle).",
         '',
         f'Target 3 (wrenches after a plan: p99 under {TARGET_P99 * ms:.0f} ms and every wrench '
         f'answered at the input rate; candidates: end-to-end overhead under '

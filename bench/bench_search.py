@@ -302,10 +302,16 @@ def run(quick: bool = False) -> str:
         seconds, result = search(count, 3, edges, repeats=1)
         edge_points.append((edges, seconds))
         lines.append(scaling_row('cone edges', count, 3, edges, seconds, result, None))
+    largest, largest_seconds, _ = size_points[-1]
     count = 16 if quick else HEADLINE[0]
     seconds, result = search(count, 3, 8, 'volume')
     stats = result.outcome.stats
     lines += [
+        '',
+        f'Issue 18, target 4 at N = 200 (the node plans within 1 s; its core search alone, '
+        f'here at N = {largest}, takes {largest_seconds:.2f} s): '
+        f'**{"NOT met" if largest != 200 or largest_seconds > 1.0 else "met by the search"}**'
+        ' (the node section has the N = 40 part, end to end).',
         '',
         f'Volume metric (N = {count}, 3 fingers, m = 8): {seconds:.2f} s, {stats.evaluated} '
         f'exact evaluations of {stats.combinations} combinations ({stats.closure} in closure): '
