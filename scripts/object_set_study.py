@@ -25,7 +25,7 @@ import sys
 import time
 from typing import Any, Optional, Sequence
 
-from grasp_planner.planning.parameters import GraspPlannerParameters
+from grasp_planner.planning.parameters import GraspPlannerParameters, SPECS
 from grasp_planner.sim.object_set import (
     diagnose,
     EXACT_OPTIMUM,
@@ -43,12 +43,14 @@ import numpy as np
 SCALES = (1.0, 0.8)
 
 
-def _variant(text: str) -> tuple[str, dict[str, float]]:
+def _variant(text: str) -> tuple[str, dict[str, Any]]:
+    """Parse ``LABEL=name:value,...``, each value as its parameter's type (int, float, str)."""
     label, _, spec = text.partition('=')
-    values = {}
+    values: dict[str, Any] = {}
     for item in spec.split(','):
         name, _, value = item.partition(':')
-        values[name] = float(value)
+        kind = SPECS[name].value_type if name in SPECS else float
+        values[name] = kind(value) if kind in (int, float) else value
     return label, values
 
 

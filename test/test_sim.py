@@ -326,3 +326,23 @@ def test_a_grasp_in_the_mug_cavity_holds_on_its_convex_pieces():
     assert planned.parts is not None and planned.off_hull <= HULL_TOLERANCE
     assert hull_depth(model, planned.grasp.positions) > 0.004
     assert run_object(planned, 1.0).held
+
+
+def _load_script(name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, REPO / 'scripts' / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_an_object_set_study_variant_takes_each_parameter_as_its_type():
+    # An integer parameter (max_grasps, mesh_candidates) was parsed as a float, which the
+    # parameter table refuses: such a variant could not be measured at all.
+    study = _load_script('object_set_study')
+    label, values = study._variant('pool=max_grasps:30,friction_margin:0.4,force_solver:clarabel')
+    assert label == 'pool'
+    assert values == {'max_grasps': 30, 'friction_margin': 0.4, 'force_solver': 'clarabel'}
+    assert type(values['max_grasps']) is int and type(values['friction_margin']) is float
+    plan_object('sphere:0.03', primitive_model('sphere:0.03'), values)   # accepted by the planner
