@@ -440,7 +440,11 @@ def run(quick: bool = False) -> str:
         '',
         'The second row is not part of the target: the planning worker searches throughout, '
         "a Python thread that competes with the wrench callback for the interpreter's lock, "
-        'and each finished plan publishes every output.',
+        'and each finished plan publishes every output. The compiled search releases the lock, '
+        'but the rest of a plan (the force targets of every ranked grasp, the outputs) holds '
+        'it, and the faster the plans, the more of them per second: wrenches are answered '
+        'between plans, and some are dropped while one is finished (the worker jobs column '
+        'counts the plans).',
         '',
         f'### `~/contact_candidates` at {CANDIDATE_RATE:.0f} Hz (N = {CANDIDATES}, fingers = '
         f'{FINGERS})',
