@@ -1,5 +1,10 @@
 """
-Compiled refinement of the search's epsilon bounds: the Newton iterations of ``refine_bounds``.
+Compiled bounds of the pruned search: the pair directions, the initial bounds, the refinement.
+
+Each has its numpy oracle in :mod:`grasp_planner.core.search_bounds` (``*_oracle``), which
+:mod:`grasp_planner.core.search_bounds` runs until this module has loaded:
+:func:`pair_directions` (one-sided Jacobi instead of numpy's SVD), :func:`initial_bounds` (the
+same table maxima and minima per combination) and :func:`refine`.
 
 :func:`refine` runs, one combination at a time, the iteration of
 :func:`grasp_planner.core.search_bounds.refine_bounds_oracle` (the numpy code, which stays the
