@@ -112,6 +112,31 @@ def _derivatives(wrenches: np.ndarray, weights: np.ndarray, tau: float, gradient
             hessian[b, a] = entry
 
 
+@numba.njit(inline='always', **_JIT)
+def _rotation(ratio: float) -> tuple[float, float]:
+    """
+    Return (cos, sin) of the Jacobi rotation for ``ratio = (a_qq - a_pp) / (2 a_pq)``.
+
+    The smaller root of ``t^2 + 2 ratio t - 1 = 0`` as the tangent (the rotation of at most
+    45 degrees); two-sided Jacobi, and one-sided Jacobi with the columns' Gram entries.
+    """
+    tangent = 1.0 / (abs(ratio) + np.sqrt(ratio * ratio + 1.0))
+    if ratio < 0.0:
+        tangent = -tangent
+    cosine = 1.0 / np.sqrt(tangent * tangent + 1.0)
+    return cosine, tangent * cosine
+
+
+@numba.njit(inline='always', **_JIT)
+def _rotate_columns(matrix: np.ndarray, p: int, q: int, cosine: float, sine: float) -> None:
+    """Rotate columns p and q of matrix (rows, for its transpose) by (cosine, sine)."""
+    for k in range(matrix.shape[0]):
+        kp = matrix[k, p]
+        kq = matrix[k, q]
+        matrix[k, p] = cosine * kp - sine * kq
+        matrix[k, q] = sine * kp + cosine * kq
+
+
 @numba.njit(**_JIT)
 def _jacobi(matrix: np.ndarray, values: np.ndarray, vectors: np.ndarray) -> None:
     """Eigen-decompose the symmetric matrix (overwritten): values, and vectors as columns."""
@@ -135,27 +160,10 @@ def _jacobi(matrix: np.ndarray, values: np.ndarray, vectors: np.ndarray) -> None
                 entry = matrix[p, q]
                 if entry == 0.0:
                     continue
-                theta = (matrix[q, q] - matrix[p, p]) / (2.0 * entry)
-                tangent = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                if theta < 0.0:
-                    tangent = -tangent
-                cosine = 1.0 / np.sqrt(tangent * tangent + 1.0)
-                sine = tangent * cosine
-                for k in range(dim):
-                    kp = matrix[k, p]
-                    kq = matrix[k, q]
-                    matrix[k, p] = cosine * kp - sine * kq
-                    matrix[k, q] = sine * kp + cosine * kq
-                for k in range(dim):
-                    pk = matrix[p, k]
-                    qk = matrix[q, k]
-                    matrix[p, k] = cosine * pk - sine * qk
-                    matrix[q, k] = sine * pk + cosine * qk
-                for k in range(dim):
-                    kp = vectors[k, p]
-                    kq = vectors[k, q]
-                    vectors[k, p] = cosine * kp - sine * kq
-                    vectors[k, q] = sine * kp + cosine * kq
+                cosine, sine = _rotation((matrix[q, q] - matrix[p, p]) / (2.0 * entry))
+                _rotate_columns(matrix, p, q, cosine, sine)
+                _rotate_columns(matrix.T, p, q, cosine, sine)
+                _rotate_columns(vectors, p, q, cosine, sine)
     for i in range(dim):
         values[i] = matrix[i, i]
 
@@ -496,22 +504,9 @@ def pair_directions(blocks: np.ndarray, first: np.ndarray,
                     if not abs(gamma) > 1e-15 * np.sqrt(alpha * beta):
                         continue
                     rotated = True
-                    zeta = (beta - alpha) / (2.0 * gamma)
-                    tangent = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
-                    if zeta < 0.0:
-                        tangent = -tangent
-                    cosine = 1.0 / np.sqrt(1.0 + tangent * tangent)
-                    sine = cosine * tangent
-                    for j in range(rows):
-                        jp = matrix[j, p]
-                        jq = matrix[j, q]
-                        matrix[j, p] = cosine * jp - sine * jq
-                        matrix[j, q] = sine * jp + cosine * jq
-                    for j in range(dim):
-                        jp = vectors[j, p]
-                        jq = vectors[j, q]
-                        vectors[j, p] = cosine * jp - sine * jq
-                        vectors[j, q] = sine * jp + cosine * jq
+                    cosine, sine = _rotation((beta - alpha) / (2.0 * gamma))
+                    _rotate_columns(matrix, p, q, cosine, sine)
+                    _rotate_columns(vectors, p, q, cosine, sine)
             if not rotated:
                 break
         least = 0
