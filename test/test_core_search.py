@@ -521,12 +521,55 @@ def test_compiled_pair_directions_are_the_oracles(dim, model, fingers, seed):
         assert np.all(np.abs(support) <= 1e-15)
 
 
+def saddle_free_reference(matrix, tangent, floor):
+    """The saddle-free step from LAPACK's eigenpairs."""
+    values, vectors = np.linalg.eigh(matrix)
+    return -vectors @ ((vectors.T @ tangent) / np.maximum(np.abs(values), floor))
+
+
+@pytest.mark.parametrize('size', [1, 2, 3, 4, 5])
+def test_compiled_saddle_free_solve_is_lapacks(size):
+    # The QL solve of the search kernel (eigenpairs never formed) against numpy's eigh, on
+    # random, indefinite, diagonal, split (a zero off-diagonal), repeated-eigenvalue and tiny
+    # matrices; and the Jacobi fallback takes over when too few rotations may be kept.
+    kernel = compiled()
+    rng = np.random.default_rng(size)
+    floor = 1e-3
+    cases = []
+    for index in range(400):
+        matrix = rng.normal(size=(size, size))
+        matrix = matrix + matrix.T
+        if index % 5 == 1:
+            matrix = np.diag(rng.normal(size=size))
+        elif index % 5 == 2 and size > 2:
+            matrix[0, 1:] = matrix[1:, 0] = 0.0
+        elif index % 5 == 3:
+            basis, _ = np.linalg.qr(rng.normal(size=(size, size)))
+            matrix = basis @ np.diag([1.0, 1.0, -2.0, -2.0, 3.0][:size]) @ basis.T
+        elif index % 5 == 4:
+            matrix *= 1e-6
+        cases.append((matrix, rng.normal(size=size)))
+    for matrix, tangent in cases:
+        out = np.empty(size)
+        assert kernel._saddle_free_solve(matrix.copy(), tangent, floor, out,
+                                         np.empty((size + 2, size + 1)), np.empty((2, 64)),
+                                         np.empty(64, dtype=np.intp))
+        expected = saddle_free_reference(matrix, tangent, floor)
+        np.testing.assert_allclose(out, expected, rtol=0.0,
+                                   atol=1e-11 * np.max(np.abs(expected)))
+    if size > 1:
+        matrix, tangent = cases[0]
+        assert not kernel._saddle_free_solve(matrix.copy(), tangent, floor, np.empty(size),
+                                             np.empty((size + 2, size + 1)), np.empty((2, 0)),
+                                             np.empty(0, dtype=np.intp))
+
+
 @pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
 @pytest.mark.parametrize('temperature, steps', [(0.03, 1), (0.001, 1), (0.006, 2)])
 def test_compiled_newton_steps_are_the_oracles(monkeypatch, dim, model, fingers, seed,
                                                temperature, steps):
     # A step or two, from the same starts: the compiled iteration (tangent-space curvature,
-    # Cholesky or Jacobi) must give the oracle's iterates to roundoff. A wrong formula shows
+    # Cholesky or the QL solve) must give the oracle's iterates to roundoff. A wrong formula shows
     # here on most rows; only a trial within roundoff of being rejected may branch.
     _, _, context, combos, stacked, scales = kernel_case(dim, model, fingers, seed)
     _, starts = search_bounds.initial_bounds_oracle(context, combos, 3)

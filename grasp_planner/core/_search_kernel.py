@@ -11,7 +11,7 @@ same table maxima and minima per combination) and :func:`refine`.
 test oracle): saddle-free Riemannian Newton on the unit sphere applied to the log-sum-exp
 smoothing of the support function ``H_S``, for decreasing temperatures, with a trust radius,
 the exact ``H_S`` evaluated at every iterate and the smallest value kept. The same arithmetic
-in another order (and a Jacobi eigensolver instead of LAPACK's) moves the iterates by
+in another order (and its own eigensolver instead of LAPACK's) moves the iterates by
 roundoff, so the bounds agree with the oracle's to roundoff on most combinations and may
 differ where the iteration branches (a trial accepted by one and rejected by the other); every
 value returned is ``H_S`` at a unit direction, so it is a valid bound either way.
@@ -22,8 +22,10 @@ the oracle, with the same mathematics: the Riemannian Hessian is decomposed on t
 space, in an orthonormal basis of it (``n - 1`` dimensions; the oracle's ``n x n`` matrix
 adds the eigenvector ``u`` with eigenvalue 1, on which the tangent gradient has no
 component), by two Cholesky factorizations when every eigenvalue is above the floor (the
-saddle-free step is then the Newton step) and by Jacobi rotations otherwise; and the
-gradient and Hessian at a trial direction are computed only when the trial is accepted.
+saddle-free step is then the Newton step) and otherwise by a tridiagonal QL iteration that
+applies its rotations to the gradient instead of forming the eigenvectors
+(:func:`_saddle_free_solve`; Jacobi rotations only if that fails); and the gradient and
+Hessian at a trial direction are computed only when the trial is accepted.
 
 numba: nopython, nogil, cached on disk, like :mod:`grasp_planner.core._socp_ipm`. The module
 compiles in no function of another file.
@@ -100,6 +102,9 @@ def _derivatives(wrenches: np.ndarray, weights: np.ndarray, tau: float, gradient
     hessian[:, :] = 0.0
     for j in range(count):
         weight = weights[j]
+        if weight == 0.0:
+            # An exponential that underflowed adds exactly nothing.
+            continue
         for a in range(dim):
             scaled = weight * wrenches[j, a]
             gradient[a] += scaled
@@ -188,9 +193,163 @@ def _cholesky(matrix: np.ndarray, shift: float, factor: np.ndarray) -> bool:
     return True
 
 
+#: Rotations of the QL iteration kept for the way back (a 5 x 5 matrix needs about 30).
+_MAX_ROTATIONS = 256
+#: QL iterations per eigenvalue at most (two or three are usual).
+_MAX_QL_ITERATIONS = 30
+
+
+@numba.njit(**_JIT)
+def _saddle_free_solve(matrix: np.ndarray, tangent: np.ndarray, floor: float,
+                       out: np.ndarray, scratch: np.ndarray, rotations: np.ndarray,
+                       planes: np.ndarray) -> bool:
+    """
+    Write ``-sum_k v_k (v_k . tangent) / max(|lambda_k|, floor)`` into out; False if unsolved.
+
+    The eigenpairs ``(lambda_k, v_k)`` of the symmetric matrix (overwritten) are never formed:
+    Householder reflections bring it to tridiagonal form and implicit QL iterations with
+    Wilkinson shifts diagonalize that, each orthogonal factor applied to the vector on the way
+    in (``V^T tangent``) and, after the division by the floored magnitudes, backwards on the way
+    out (``V ...``). That is a few products per factor instead of accumulating ``V``, and about
+    half as many rotations as cyclic Jacobi needs. False (out is then undefined) when the QL
+    iteration does not converge or needs more than ``rotations`` can hold; the caller uses
+    :func:`_jacobi` then.
+
+    scratch : (d + 2, d + 1) float, for a d x d matrix: the reflections (rows 0 to d - 3, their
+    factor in the last column), the diagonal (row d) and the off-diagonal (row d + 1).
+    rotations : (2, R) float, planes : (R,) int: the cosines, sines and planes of the rotations.
+    """
+    dim = matrix.shape[0]
+    diagonal = scratch[dim]
+    off = scratch[dim + 1]
+    for i in range(dim):
+        out[i] = tangent[i]
+    for k in range(dim - 2):
+        reflector = scratch[k]
+        norm = 0.0
+        for i in range(k + 1, dim):
+            norm += matrix[i, k] * matrix[i, k]
+        reflector[dim] = 0.0
+        if norm == 0.0:
+            continue
+        norm = np.sqrt(norm)
+        head = matrix[k + 1, k]
+        alpha = -norm if head >= 0.0 else norm
+        for i in range(k + 1, dim):
+            reflector[i] = matrix[i, k]
+        reflector[k + 1] = head - alpha
+        length = 0.0
+        for i in range(k + 1, dim):
+            length += reflector[i] * reflector[i]
+        beta = 2.0 / length
+        reflector[dim] = beta
+        # A <- P A P, P = I - beta r r^T, as A - r w^T - w r^T with w = p - (beta / 2)(r . p) r
+        # and p = beta A r (in diagonal, free until the tridiagonal form is read out).
+        along = 0.0
+        for i in range(k + 1, dim):
+            total = 0.0
+            for j in range(k + 1, dim):
+                total += matrix[i, j] * reflector[j]
+            diagonal[i] = beta * total
+            along += reflector[i] * diagonal[i]
+        half = 0.5 * beta * along
+        for i in range(k + 1, dim):
+            diagonal[i] -= half * reflector[i]
+        for i in range(k + 1, dim):
+            for j in range(k + 1, i + 1):
+                entry = matrix[i, j] - reflector[i] * diagonal[j] - diagonal[i] * reflector[j]
+                matrix[i, j] = entry
+                matrix[j, i] = entry
+        matrix[k + 1, k] = alpha
+        total = 0.0
+        for i in range(k + 1, dim):
+            total += reflector[i] * out[i]
+        total *= beta
+        for i in range(k + 1, dim):
+            out[i] -= total * reflector[i]
+    for i in range(dim):
+        diagonal[i] = matrix[i, i]
+        off[i] = matrix[i + 1, i] if i + 1 < dim else 0.0
+    count = 0
+    for first in range(dim):
+        iterations = 0
+        while True:
+            last = first
+            while last < dim - 1 and abs(off[last]) > 2.220446049250313e-16 * (
+                    abs(diagonal[last]) + abs(diagonal[last + 1])):
+                last += 1
+            if last == first:
+                break
+            iterations += 1
+            if iterations > _MAX_QL_ITERATIONS or count + last - first > planes.shape[0]:
+                return False
+            # The shift: the eigenvalue of the leading 2 x 2 block nearer diagonal[first].
+            g = (diagonal[first + 1] - diagonal[first]) / (2.0 * off[first])
+            r = np.sqrt(g * g + 1.0)
+            g = diagonal[last] - diagonal[first] + off[first] / (g + (r if g >= 0.0 else -r))
+            sine = 1.0
+            cosine = 1.0
+            shift = 0.0
+            split = False
+            for i in range(last - 1, first - 1, -1):
+                f = sine * off[i]
+                b = cosine * off[i]
+                r = np.sqrt(f * f + g * g)
+                off[i + 1] = r
+                if r == 0.0:
+                    # The tridiagonal matrix splits here: start again on the smaller block.
+                    diagonal[i + 1] -= shift
+                    off[last] = 0.0
+                    split = True
+                    break
+                sine = f / r
+                cosine = g / r
+                g = diagonal[i + 1] - shift
+                r = (diagonal[i] - g) * sine + 2.0 * cosine * b
+                shift = sine * r
+                diagonal[i + 1] = g + shift
+                g = cosine * r - b
+                zi = out[i]
+                zj = out[i + 1]
+                out[i] = cosine * zi - sine * zj
+                out[i + 1] = sine * zi + cosine * zj
+                rotations[0, count] = cosine
+                rotations[1, count] = sine
+                planes[count] = i
+                count += 1
+            if split:
+                continue
+            diagonal[first] -= shift
+            off[first] = g
+            off[last] = 0.0
+    for i in range(dim):
+        out[i] = -out[i] / max(abs(diagonal[i]), floor)
+    for index in range(count - 1, -1, -1):
+        i = planes[index]
+        cosine = rotations[0, index]
+        sine = rotations[1, index]
+        zi = out[i]
+        zj = out[i + 1]
+        out[i] = cosine * zi + sine * zj
+        out[i + 1] = cosine * zj - sine * zi
+    for k in range(dim - 3, -1, -1):
+        reflector = scratch[k]
+        beta = reflector[dim]
+        if beta == 0.0:
+            continue
+        total = 0.0
+        for i in range(k + 1, dim):
+            total += reflector[i] * out[i]
+        total *= beta
+        for i in range(k + 1, dim):
+            out[i] -= total * reflector[i]
+    return True
+
+
 @numba.njit(**_JIT)
 def _newton_step(u: np.ndarray, gradient: np.ndarray, hessian: np.ndarray, floor: float,
-                 work: np.ndarray, step: np.ndarray) -> float:
+                 work: np.ndarray, scratch: np.ndarray, rotations: np.ndarray,
+                 planes: np.ndarray, step: np.ndarray) -> float:
     """
     Write the saddle-free Riemannian Newton step at u (unclipped) into step; return its length.
 
@@ -252,16 +411,20 @@ def _newton_step(u: np.ndarray, gradient: np.ndarray, hessian: np.ndarray, floor
         for a in range(inner):
             coordinates[a] = -coordinates[a]
     else:
-        _jacobi(curvature[:inner, :inner], values, vectors[:inner, :inner])
-        for a in range(inner):
-            coordinates[a] = 0.0
-        for k in range(inner):
-            projection = 0.0
+        copy = factor[:inner, :inner]
+        copy[:, :] = curvature[:inner, :inner]
+        if not _saddle_free_solve(copy, tangent[:inner], floor, coordinates, scratch,
+                                  rotations, planes):
+            _jacobi(curvature[:inner, :inner], values, vectors[:inner, :inner])
             for a in range(inner):
-                projection += vectors[a, k] * tangent[a]
-            magnitude = max(abs(values[k]), floor)
-            for a in range(inner):
-                coordinates[a] -= vectors[a, k] * projection / magnitude
+                coordinates[a] = 0.0
+            for k in range(inner):
+                projection = 0.0
+                for a in range(inner):
+                    projection += vectors[a, k] * tangent[a]
+                magnitude = max(abs(values[k]), floor)
+                for a in range(inner):
+                    coordinates[a] -= vectors[a, k] * projection / magnitude
     # step = T coordinates = coordinates (padded) - beta v (v[:inner] . coordinates).
     along = 0.0
     for a in range(inner):
@@ -313,6 +476,9 @@ def refine(stacked: np.ndarray, starts: np.ndarray, scales: np.ndarray, floor: n
     weights = np.empty(stacked.shape[1])
     trial_weights = np.empty(stacked.shape[1])
     work = np.empty((4, max(dim, 5), dim))
+    scratch = np.empty((dim + 1, dim))
+    rotations = np.empty((2, _MAX_ROTATIONS))
+    planes = np.empty(_MAX_ROTATIONS, dtype=np.intp)
     step = np.empty(dim)
     for row in range(rows):
         wrenches = stacked[row]
@@ -335,7 +501,8 @@ def refine(stacked: np.ndarray, starts: np.ndarray, scales: np.ndarray, floor: n
                 for _ in range(steps):
                     # A rejected trial leaves u, and so the unclipped step, as they were.
                     if fresh:
-                        length = _newton_step(u, gradient, hessian, 1e-3 * scale, work, step)
+                        length = _newton_step(u, gradient, hessian, 1e-3 * scale, work,
+                                              scratch, rotations, planes, step)
                         fresh = False
                     factor = min(1.0, trust / max(length, 1e-300))
                     for a in range(dim):
