@@ -52,6 +52,7 @@ from msg_adapters.poses import contacts_to_pose_array, pose_array_to_contacts, p
 from msg_adapters.sync import ApproximateSync, seconds_to_ns, stamp_to_ns, SyncedPair
 from msg_adapters.transforms import (
     as_transform,
+    matrices_to_quaternions,
     matrix_to_quaternion,
     normalize_quaternion,
     pose_stamped_to_transform,
@@ -61,6 +62,7 @@ from msg_adapters.transforms import (
     quaternions_to_matrices,
     Transform,
     transform_to_pose,
+    transforms_to_poses,
 )
 from msg_adapters.wrench import wrench_stamped_to_array, wrench_to_array
 
@@ -101,6 +103,7 @@ __all__ = [
     'force_solution_to_wrenches',
     'grasp_contacts_to_pose_array',
     'grasp_markers',
+    'matrices_to_quaternions',
     'matrix_to_quaternion',
     'max_contact_force',
     'mesh_to_arrays',
@@ -123,6 +126,7 @@ __all__ = [
     'table_to_multiarray',
     'to_object_frame',
     'transform_to_pose',
+    'transforms_to_poses',
     'wrench_stamped_to_array',
     'wrench_to_array',
 ]

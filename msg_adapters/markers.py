@@ -80,25 +80,35 @@ def cone_triangles(apex: FloatArray, rotation: FloatArray, friction: float, leng
     return np.concatenate([sides, base]).reshape(-1, 3)
 
 
-def _cone_points(apex: FloatArray, rotation: FloatArray, friction: float, length: float,
-                 segments: int) -> list[Point]:
+def _cone_vertices(apexes: FloatArray, rotations: FloatArray, frictions: FloatArray,
+                   length: float, segments: int) -> FloatArray:
     """
-    Return the points of :func:`cone_triangles` as messages, one per distinct vertex.
+    Return the distinct vertices of :func:`cone_triangles` for many cones at once.
 
-    The triangles share their vertices (the apex, the base centre and the ring), so the list
-    repeats ``segments + 2`` Point messages instead of building ``6 segments`` of them: the
-    same values, in the same order.
+    Per cone (row): the apex, the ``segments`` ring points, the base centre, each the same
+    value :func:`cone_triangles` computes (the same operations, broadcast over the cones).
+
+    Returns
+    -------
+    (C, segments + 2, 3) float
     """
-    triangles = cone_triangles(apex, rotation, friction, length, segments)
-    unique = _points(np.vstack([triangles[0:1], triangles[1::3][:segments],
-                                triangles[3 * segments:3 * segments + 1]]))
+    theta = 2.0 * np.pi * np.arange(segments) / segments
+    t1, t2, normal = rotations[:, :, 0], rotations[:, :, 1], rotations[:, :, 2]
+    centers = apexes - length * normal
+    ring = (centers[:, None, :] + (frictions * length)[:, None, None]
+            * (np.cos(theta)[None, :, None] * t1[:, None, :]
+               + np.sin(theta)[None, :, None] * t2[:, None, :]))
+    return np.concatenate([apexes[:, None, :], ring, centers[:, None, :]], axis=1)
+
+
+def _cone_order(segments: int) -> list[int]:
+    """Indices into a cone's distinct vertices of its triangles' vertices, in order."""
     ring = np.arange(segments)
     following = np.roll(ring, -1)
-    index = np.concatenate([
+    return np.concatenate([
         np.column_stack([np.zeros(segments, dtype=np.intp), 1 + ring, 1 + following]),
         np.column_stack([np.full(segments, segments + 1), 1 + following, 1 + ring]),
-    ]).reshape(-1)
-    return [unique[i] for i in index.tolist()]
+    ]).reshape(-1).tolist()
 
 
 def grasp_markers(grasps: Sequence[Any], header: Header, *,
@@ -142,23 +152,33 @@ def grasp_markers(grasps: Sequence[Any], header: Header, *,
     count = len(grasps)
     diameter = 2.0 * contact_radius
     cone_id = 0
+    # Every cone's vertices in one computation, then one Point message per distinct vertex
+    # (a cone's triangles share them: the list repeats the same messages).
+    every = [c for ranked in grasps for c in getattr(ranked, 'grasp', ranked).contacts]
+    rotations = np.array([transform.rotation @ c.rotation for c in every]).reshape(-1, 3, 3)
+    frictions = np.array([model_of(c).cone_friction(c) for c in every], dtype=np.float64)
+    apexes = transform.apply(np.array([c.position for c in every]).reshape(-1, 3))
+    vertices = _points(_cone_vertices(apexes, rotations, frictions, cone_length,
+                                      cone_segments))
+    order = _cone_order(cone_segments)
+    stride = cone_segments + 2
     for rank, ranked in enumerate(grasps):
         contacts = getattr(ranked, 'grasp', ranked).contacts
         color = rank_color(rank, count)
-        positions = transform.apply(np.array([c.position for c in contacts]).reshape(-1, 3))
+        positions = apexes[cone_id:cone_id + len(contacts)]
         spheres = _marker(header, 'contacts', rank, Marker.SPHERE_LIST,
                           (diameter, diameter, diameter), color)
         spheres.points = _points(positions)
         markers.append(spheres)
-        for contact, position in zip(contacts, positions):
-            rotation = transform.rotation @ contact.rotation
-            friction = model_of(contact).cone_friction(contact)
-            translucent = rank_color(rank, count, alpha=0.4)
+        translucent = rank_color(rank, count, alpha=0.4)
+        for position in positions:
+            rotation = rotations[cone_id]
+            friction = frictions[cone_id]
             if friction > 0.0:
                 cone = _marker(header, 'cones', cone_id, Marker.TRIANGLE_LIST,
                                (1.0, 1.0, 1.0), translucent)
-                cone.points = _cone_points(position, rotation, friction, cone_length,
-                                           cone_segments)
+                first = cone_id * stride
+                cone.points = [vertices[first + i] for i in order]
             else:
                 cone = _marker(header, 'cones', cone_id, Marker.LINE_LIST,
                                (0.5 * contact_radius, 0.0, 0.0), translucent)

@@ -18,7 +18,7 @@ from msg_adapters._typing import ArrayLike, FloatArray
 from msg_adapters.errors import BAD_LAYOUT, NON_FINITE, RejectedInput, TOO_MANY_POINTS
 from msg_adapters.frames import check_max_points, DEFAULT_MAX_POINTS
 from msg_adapters.poses import contacts_to_pose_array
-from msg_adapters.transforms import as_transform, transform_to_pose, TransformLike
+from msg_adapters.transforms import as_transform, TransformLike, transforms_to_poses
 import numpy as np
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 
@@ -58,9 +58,12 @@ def ranked_grasps_to_pose_array(grasps: Sequence[Any], frames: Sequence[Transfor
     """
     if len(frames) != len(grasps):
         raise ValueError(f'{len(frames)} frames for {len(grasps)} grasps')
-    transform = as_transform(object_transform)
     msg = PoseArray(header=header)
-    msg.poses = [transform_to_pose(transform @ as_transform(frame)) for frame in frames]
+    if frames:
+        pairs = [as_transform(frame) for frame in frames]
+        msg.poses = transforms_to_poses(object_transform,
+                                        np.array([rotation for rotation, _ in pairs]),
+                                        np.array([translation for _, translation in pairs]))
     return msg
 
 

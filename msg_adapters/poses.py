@@ -24,9 +24,8 @@ from msg_adapters.transforms import (
     as_transform,
     QUATERNION_TOLERANCE,
     quaternions_to_matrices,
-    Transform,
-    transform_to_pose,
     TransformLike,
+    transforms_to_poses,
 )
 import numpy as np
 from std_msgs.msg import Header
@@ -146,11 +145,11 @@ def contacts_to_pose_array(contacts: Sequence[Contact], header: Header,
         for planar contacts.
 
     """
-    transform = as_transform(object_transform)
+    if any(contact.dim != 3 for contact in contacts):
+        raise ValueError('only 3D contacts have a contact frame pose')
     msg = PoseArray(header=header)
-    for contact in contacts:
-        if contact.dim != 3:
-            raise ValueError('only 3D contacts have a contact frame pose')
-        msg.poses.append(transform_to_pose(transform @ Transform(contact.rotation,
-                                                                 contact.position)))
+    if contacts:
+        msg.poses = transforms_to_poses(
+            as_transform(object_transform), np.array([c.rotation for c in contacts]),
+            np.array([c.position for c in contacts]))
     return msg

@@ -160,30 +160,9 @@ def matrix_to_quaternion(rotation: ArrayLike) -> FloatArray:
 
     """
     r = np.asarray(rotation, dtype=np.float64)
-    if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+    if r.shape != (3, 3):
         raise ValueError(f'rotation must be a finite (3, 3) matrix, got {r.tolist()}')
-    if (np.max(np.abs(r.T @ r - np.eye(3))) > ROTATION_TOLERANCE
-            or np.linalg.det(r) <= 0.0):
-        raise ValueError(f'rotation is not a proper rotation matrix: {r.tolist()}')
-    # Shepperd's method: pivot on the largest of w^2, x^2, y^2, z^2 for conditioning.
-    trace = np.trace(r)
-    candidates = np.array([r[0, 0], r[1, 1], r[2, 2], trace])
-    pivot = int(np.argmax(candidates))
-    if pivot == 3:
-        w = 0.5 * math.sqrt(max(1.0 + trace, 0.0))
-        q = np.array([(r[2, 1] - r[1, 2]) / (4.0 * w), (r[0, 2] - r[2, 0]) / (4.0 * w),
-                      (r[1, 0] - r[0, 1]) / (4.0 * w), w])
-    else:
-        i = pivot
-        j, k = (i + 1) % 3, (i + 2) % 3
-        v = np.zeros(3)
-        v[i] = 0.5 * math.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 0.0))
-        v[j] = (r[j, i] + r[i, j]) / (4.0 * v[i])
-        v[k] = (r[k, i] + r[i, k]) / (4.0 * v[i])
-        w = (r[k, j] - r[j, k]) / (4.0 * v[i])
-        q = np.array([v[0], v[1], v[2], w])
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0.0 else q
+    return matrices_to_quaternions(r[np.newaxis])[0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -288,6 +267,104 @@ def pose_to_transform(pose: Pose, tolerance: float = QUATERNION_TOLERANCE) -> Tr
         raise RejectedInput(NON_FINITE, f'pose position is not finite: {translation.tolist()}')
     o = pose.orientation
     return Transform(quaternion_to_matrix([o.x, o.y, o.z, o.w], tolerance), translation)
+
+
+def matrices_to_quaternions(rotations: ArrayLike) -> FloatArray:
+    """
+    Return the unit quaternions (x, y, z, w), w >= 0, of a stack of rotation matrices.
+
+    Shepperd's method, pivoting on the largest of w^2, x^2, y^2, z^2 for conditioning, in
+    whole-array operations (:func:`matrix_to_quaternion` is this for one matrix).
+
+    Parameters
+    ----------
+    rotations : (P, 3, 3) float
+        Proper rotation matrices.
+
+    Returns
+    -------
+    (P, 4) float
+
+    Raises
+    ------
+    ValueError
+        as :func:`matrix_to_quaternion`, naming the first matrix that fails.
+
+    """
+    r = np.asarray(rotations, dtype=np.float64)
+    if r.ndim != 3 or r.shape[1:] != (3, 3):
+        raise ValueError(f'rotations must be a (P, 3, 3) stack, got shape {r.shape}')
+    finite = np.all(np.isfinite(r), axis=(1, 2))
+    if not np.all(finite):
+        bad = int(np.flatnonzero(~finite)[0])
+        raise ValueError(f'rotation must be a finite (3, 3) matrix, got {r[bad].tolist()}')
+    gram = np.matmul(np.swapaxes(r, 1, 2), r) - np.eye(3)
+    proper = ((np.max(np.abs(gram), axis=(1, 2)) <= ROTATION_TOLERANCE)
+              & (np.linalg.det(r) > 0.0))
+    if not np.all(proper):
+        bad = int(np.flatnonzero(~proper)[0])
+        raise ValueError(f'rotation is not a proper rotation matrix: {r[bad].tolist()}')
+    trace = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
+    diagonal = np.stack([r[:, 0, 0], r[:, 1, 1], r[:, 2, 2], trace], axis=1)
+    pivot = np.argmax(diagonal, axis=1)
+    q = np.empty((r.shape[0], 4))
+    rows = np.flatnonzero(pivot == 3)
+    if rows.size:
+        m = r[rows]
+        w = 0.5 * np.sqrt(np.maximum(1.0 + trace[rows], 0.0))
+        q[rows, 0] = (m[:, 2, 1] - m[:, 1, 2]) / (4.0 * w)
+        q[rows, 1] = (m[:, 0, 2] - m[:, 2, 0]) / (4.0 * w)
+        q[rows, 2] = (m[:, 1, 0] - m[:, 0, 1]) / (4.0 * w)
+        q[rows, 3] = w
+    for i in range(3):
+        rows = np.flatnonzero(pivot == i)
+        if not rows.size:
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        m = r[rows]
+        v = 0.5 * np.sqrt(np.maximum(1.0 + m[:, i, i] - m[:, j, j] - m[:, k, k], 0.0))
+        q[rows, i] = v
+        q[rows, j] = (m[:, j, i] + m[:, i, j]) / (4.0 * v)
+        q[rows, k] = (m[:, k, i] + m[:, i, k]) / (4.0 * v)
+        q[rows, 3] = (m[:, k, j] - m[:, j, k]) / (4.0 * v)
+    q /= np.sqrt(np.einsum('ij,ij->i', q, q))[:, np.newaxis]
+    q[q[:, 3] < 0.0] *= -1.0
+    return q
+
+
+def transforms_to_poses(transform: TransformLike, rotations: ArrayLike,
+                        translations: ArrayLike) -> list[Pose]:
+    """
+    Return the poses of ``transform @ (rotations[p], translations[p])``, as geometry_msgs/Pose.
+
+    :func:`transform_to_pose` of each composition, for a whole stack at once.
+
+    Parameters
+    ----------
+    transform : Transform or (R, t)
+        Applied on the left of every pose (``T_header_object``).
+    rotations : (P, 3, 3) float
+    translations : (P, 3) float [m]
+
+    Raises
+    ------
+    ValueError
+        for a non-finite translation or a rotation that is not a proper rotation matrix.
+
+    """
+    left = as_transform(transform)
+    r = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
+    t = np.asarray(translations, dtype=np.float64).reshape(-1, 3)
+    if r.shape[0] != t.shape[0]:
+        raise ValueError(f'{r.shape[0]} rotations for {t.shape[0]} translations')
+    moved = t @ left.rotation.T + left.translation
+    if not np.all(np.isfinite(moved)):
+        raise ValueError('Transform must be finite')
+    quaternions = matrices_to_quaternions(np.matmul(left.rotation, r)).tolist()
+    positions = moved.tolist()
+    return [Pose(position=Point(x=p[0], y=p[1], z=p[2]),
+                 orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+            for p, q in zip(positions, quaternions)]
 
 
 def transform_to_pose(transform: TransformLike) -> Pose:

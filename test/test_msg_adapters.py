@@ -155,6 +155,49 @@ def test_matrix_to_quaternion_refuses_reflections_and_non_rotations():
         ma.matrix_to_quaternion(np.full((3, 3), np.nan))
 
 
+def test_matrices_to_quaternions_is_matrix_to_quaternion_per_row():
+    # Every Shepperd pivot (w, x, y, z largest), half turns about each axis and the identity.
+    rng = np.random.default_rng(11)
+    quaternions = rng.normal(size=(300, 4))
+    quaternions /= np.linalg.norm(quaternions, axis=1)[:, None]
+    rotations = [ma.quaternion_to_matrix(q) for q in quaternions]
+    rotations += [np.diag(d) for d in ([1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0],
+                                       [1.0, 1.0, 1.0])]
+    batch = ma.matrices_to_quaternions(np.array(rotations))
+    assert batch.shape == (len(rotations), 4) and np.all(batch[:, 3] >= 0.0)
+    np.testing.assert_allclose(ma.quaternions_to_matrices(batch), np.array(rotations),
+                               atol=1e-12)
+    for rotation, q in zip(rotations, batch):
+        np.testing.assert_array_equal(ma.matrix_to_quaternion(rotation), q)
+    bad = np.array([np.eye(3), np.diag([1.0, 1.0, -1.0])])
+    with pytest.raises(ValueError, match='not a proper rotation'):
+        ma.matrices_to_quaternions(bad)
+    with pytest.raises(ValueError, match='finite'):
+        ma.matrices_to_quaternions(np.array([np.eye(3), np.full((3, 3), np.nan)]))
+
+
+def test_transforms_to_poses_is_transform_to_pose_of_each_composition():
+    rng = np.random.default_rng(12)
+    left = object_pose()
+    quaternions = rng.normal(size=(25, 4))
+    rotations = ma.quaternions_to_matrices(quaternions / np.linalg.norm(quaternions, axis=1)[
+        :, None])
+    translations = rng.normal(size=(25, 3))
+    poses = ma.transforms_to_poses(left, rotations, translations)
+    assert len(poses) == 25
+    for pose, rotation, translation in zip(poses, rotations, translations):
+        expected = ma.transform_to_pose(left @ ma.Transform(rotation, translation))
+        for got, want in ((pose.position, expected.position),
+                          (pose.orientation, expected.orientation)):
+            for name in ('x', 'y', 'z', 'w') if hasattr(got, 'w') else ('x', 'y', 'z'):
+                assert getattr(got, name) == pytest.approx(getattr(want, name), abs=1e-15)
+    assert ma.transforms_to_poses(None, np.zeros((0, 3, 3)), np.zeros((0, 3))) == []
+    with pytest.raises(ValueError, match='finite'):
+        ma.transforms_to_poses(left, rotations[:1], [[np.inf, 0.0, 0.0]])
+    with pytest.raises(ValueError, match='2 rotations for 1 translations'):
+        ma.transforms_to_poses(left, rotations[:2], translations[:1])
+
+
 def test_pose_transform_round_trip_and_unpacking():
     transform = object_pose()
     pose = ma.transform_to_pose(transform)
