@@ -34,7 +34,7 @@ object frame and then carried to the world with the object pose.
 from __future__ import annotations
 
 from grasp_planner.core._typing import FloatArray
-from grasp_planner.core.contact import Grasp
+from grasp_planner.core.contact import cross3, Grasp
 from grasp_planner.core.errors import InvalidInputError
 import numpy as np
 
@@ -48,7 +48,7 @@ def _unit(vector: FloatArray) -> FloatArray:
 
 
 def _frame_from_x_z(x_axis: FloatArray, z_axis: FloatArray) -> FloatArray:
-    y_axis = np.cross(z_axis, x_axis)
+    y_axis = cross3(z_axis, x_axis)
     return np.column_stack([x_axis, y_axis, z_axis])
 
 
@@ -123,7 +123,9 @@ def grasp_frame(grasp: Grasp) -> tuple[FloatArray, FloatArray]:
         return _pair_frame(positions[low], positions[high], grasp.contacts[0].normal,
                            tolerance), origin
     normal = right[2]
-    area = np.sum(np.cross(centred, np.roll(centred, -1, axis=0)), axis=0)
+    following = np.roll(centred, -1, axis=0)
+    # np.cross of the rows, bit for bit, without its per-call axis handling (most of the cost).
+    area = np.sum(np.array([cross3(a, b) for a, b in zip(centred, following)]), axis=0)
     signed = float(area @ normal)
     if abs(signed) > RELATIVE_TOLERANCE * size * size:
         z_axis = normal if signed > 0.0 else -normal
