@@ -1171,3 +1171,52 @@ def test_objective_accepts_the_enum_and_its_value():
     a = optimize_forces(tripod(0.5), weight(1.0), ForceObjective.MIN_SUM_SQUARES)
     b = optimize_forces(tripod(0.5), weight(1.0), 'min_sum_squares')
     assert a.objective == b.objective
+
+
+def _socp_arrays(socp):
+    return [*socp.P, socp.q, *socp.A, socp.b, socp.wrench_rows, socp.zero_rows,
+            socp.nonnegative_rows, socp.soc_dims, socp.implied_rows, socp.bound_rows,
+            socp.normal_rows, socp.cap_row]
+
+
+@pytest.mark.parametrize('model, dim', [(ContactModel.HARD_FINGER, 3),
+                                        (ContactModel.SOFT_FINGER, 3),
+                                        (ContactModel.FRICTIONLESS, 3),
+                                        (ContactModel.HARD_FINGER, 2)])
+def test_socp_rows_shared_by_a_structure_are_those_built_afresh(monkeypatch, model, dim):
+    # _build_socp keeps the rows that do not depend on the contacts' positions per structure
+    # (models, dimensions, friction, options): a problem built from that store must equal, bit
+    # for bit, the one built with an empty store, and another friction or option must not
+    # reuse the rows of the first.
+    from grasp_planner.core import _force_problem
+
+    rng = np.random.default_rng(21)
+    gamma = 0.02 if model is ContactModel.SOFT_FINGER else 0.0
+    grasps = [random_grasp(rng, 3, dim, model, friction=mu, torsional_friction=gamma,
+                           torque_scale=scale)
+              for mu, scale in ((0.5, 1.0), (0.5, 1.0), (0.3, 1.0), (0.5, 2.0))]
+    options = [(ForceObjective.MIN_MAX_FORCE, None, False),
+               (ForceObjective.MIN_MAX_FORCE, 4.0, True),
+               (ForceObjective.MIN_SUM_SQUARES, None, False)]
+    if model is ContactModel.FRICTIONLESS:
+        grasps = grasps[:2]
+    monkeypatch.setattr(_force_problem, '_SOCP_ROWS', {})
+    built = []
+    for grasp in grasps:
+        for objective, bound, secondary in options:
+            built.append(_force_problem._build_socp(grasp, _layout(grasp), objective, bound,
+                                                    secondary))
+    assert 0 < len(_force_problem._SOCP_ROWS) < len(built)
+    index = 0
+    for grasp in grasps:
+        for objective, bound, secondary in options:
+            monkeypatch.setattr(_force_problem, '_SOCP_ROWS', {})
+            fresh = _force_problem._build_socp(grasp, _layout(grasp), objective, bound,
+                                               secondary)
+            for a, b in zip(_socp_arrays(built[index]), _socp_arrays(fresh)):
+                if isinstance(a, np.ndarray):
+                    assert a.dtype == b.dtype
+                    np.testing.assert_array_equal(a, b)
+                else:
+                    assert a == b
+            index += 1

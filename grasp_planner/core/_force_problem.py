@@ -364,7 +364,58 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
     epigraph rows ``||f_i|| <= s`` with s fixed by a zero row to the cap written into b per
     solve, and the objective ``sum_i ||f_i||^2 + (lambda tau_i)^2`` (lambda the grasp's
     torque scale), strictly convex in the contact variables.
+
+    Every row but the n wrench rows depends only on the contacts' models, dimensions, friction
+    and torsional friction and on the options, not on where the contacts are: that part comes
+    from :func:`_socp_rows`, built once per such structure, and only the grasp map is new.
     """
+    key = (tuple((c.model, c.dim, float(c.friction), float(c.torsional_friction))
+                 for c in grasp.contacts),
+           objective, max_normal_force, secondary, float(grasp.torque_scale) if secondary
+           else None)
+    rows = _SOCP_ROWS.get(key)
+    if rows is None:
+        rows = _socp_rows(grasp, layout, objective, max_normal_force, secondary)
+        if len(_SOCP_ROWS) >= _SOCP_ROWS_LIMIT:
+            _SOCP_ROWS.clear()
+        _SOCP_ROWS[key] = rows
+    matrix = layout.grasp_map
+    a_matrix = (np.concatenate([rows.equality_rows, rows.A[0]]),
+                np.concatenate([rows.equality_cols, rows.A[1]]),
+                np.concatenate([matrix.reshape(-1), rows.A[2]]))
+    return _Socp(rows.P, rows.q, a_matrix, rows.b, rows.wrench_rows, rows.zero_rows,
+                 rows.nonnegative_rows, rows.soc_dims, rows.implied_rows, rows.bound_rows,
+                 rows.normal_rows, rows.cap_row)
+
+
+#: The SOCP rows of each structure seen (:func:`_socp_rows`), at most this many kept.
+_SOCP_ROWS_LIMIT = 256
+_SOCP_ROWS: dict[Any, '_SocpRows'] = {}
+
+
+@dataclass(frozen=True, eq=False)
+class _SocpRows:
+    """The rows of a :class:`_Socp` other than the wrench rows, and the wrench rows' pattern."""
+
+    P: tuple[IntArray, IntArray, FloatArray]
+    q: FloatArray
+    A: tuple[IntArray, IntArray, FloatArray]   # the rows after the n wrench rows
+    b: FloatArray
+    equality_rows: IntArray                    # the (n, V) wrench rows' pattern, row-major
+    equality_cols: IntArray
+    wrench_rows: int
+    zero_rows: int
+    nonnegative_rows: int
+    soc_dims: tuple[int, ...]
+    implied_rows: tuple[int, ...]
+    bound_rows: tuple[int, ...]
+    normal_rows: tuple[int, ...]
+    cap_row: Optional[int]
+
+
+def _socp_rows(grasp: Grasp, layout: _Layout, objective: ForceObjective,
+               max_normal_force: Optional[float], secondary: bool) -> _SocpRows:
+    """Return the rows of :func:`_build_socp` that do not depend on the contacts' positions."""
     n = grasp.wrench_dim
     total = layout.num_variables
     epigraph = objective is ForceObjective.MIN_MAX_FORCE or secondary
@@ -403,11 +454,10 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
         cap_row = n + len(zero.rhs)
         zero.add([(s_col, 1.0)])
 
-    matrix = layout.grasp_map
-    eq_rows, eq_cols = np.nonzero(np.ones_like(matrix))
-    row_blocks = [eq_rows, np.asarray(zero.rows, dtype=np.intp) + n]
-    col_blocks = [eq_cols, np.asarray(zero.cols, dtype=np.intp)]
-    val_blocks = [matrix.reshape(-1), np.asarray(zero.vals)]
+    eq_rows, eq_cols = np.nonzero(np.ones((n, total)))
+    row_blocks = [np.asarray(zero.rows, dtype=np.intp) + n]
+    col_blocks = [np.asarray(zero.cols, dtype=np.intp)]
+    val_blocks = [np.asarray(zero.vals, dtype=np.float64)]
     rhs_blocks = [np.zeros(n), np.asarray(zero.rhs)]
     offset = n + len(zero.rhs)
     zero_rows = offset
@@ -417,13 +467,13 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
             continue
         row_blocks.append(np.asarray(block.rows, dtype=np.intp) + offset)
         col_blocks.append(np.asarray(block.cols, dtype=np.intp))
-        val_blocks.append(np.asarray(block.vals))
+        val_blocks.append(np.asarray(block.vals, dtype=np.float64))
         rhs_blocks.append(np.asarray(block.rhs))
         offset += len(block.rhs)
     # Triplets: Clarabel gets CSC matrices (built only when a Clarabel solver is), the interior
     # point method dense ones.
-    a_matrix = (np.concatenate(row_blocks), np.concatenate(col_blocks),
-                np.concatenate(val_blocks))
+    a_rest = (np.concatenate(row_blocks), np.concatenate(col_blocks),
+              np.concatenate(val_blocks))
     q = np.zeros(num_vars)
     if epigraph and not secondary:
         q[s_col] = 1.0
@@ -438,10 +488,14 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
         p_matrix = (squared, squared, weights)
     else:
         p_matrix = (np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0))
-    return _Socp(p_matrix, q, a_matrix, np.concatenate(rhs_blocks), n, zero_rows,
-                 len(nonneg.rhs), tuple(len(cone.rhs) for cone in socs), tuple(implied),
-                 tuple(zero_rows + row for row in bounds),
-                 tuple(zero_rows + row for row in normals), cap_row)
+    b = np.concatenate(rhs_blocks)
+    # Shared by every problem of this structure: nothing may write to them.
+    for array in (*p_matrix, q, *a_rest, b, eq_rows, eq_cols):
+        array.setflags(write=False)
+    return _SocpRows(p_matrix, q, a_rest, b, eq_rows, eq_cols, n, zero_rows, len(nonneg.rhs),
+                     tuple(len(cone.rhs) for cone in socs), tuple(implied),
+                     tuple(zero_rows + row for row in bounds),
+                     tuple(zero_rows + row for row in normals), cap_row)
 
 
 def _dense(triplets: tuple[IntArray, IntArray, FloatArray], shape: tuple[int, int]) -> FloatArray:

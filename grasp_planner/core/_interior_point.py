@@ -260,7 +260,9 @@ class _InteriorPointKernel:
     loads it from numba's on-disk cache (the times are in
     :func:`grasp_planner.core.load_force_kernel`). The thread keeps that away from the
     callers: until it is done, 'auto' optimizers solve with Clarabel.
-    This is the core's only process-wide state, a cache of compiled code.
+    Process-wide state, like the core's other caches (the compiled wrench hull and search
+    kernels, the SOCP rows of each contact structure in ``_force_problem``, the search's row
+    threads): each holds what it computed once, never an input or a result.
     """
 
     def __init__(self) -> None:
