@@ -565,6 +565,31 @@ def test_compiled_saddle_free_solve_is_lapacks(size):
                                              np.empty(0, dtype=np.intp))
 
 
+@pytest.mark.parametrize('dim', [3, 6])
+def test_compiled_newton_step_falls_back_to_jacobi_with_the_same_step(dim):
+    # With no room for the QL rotations the step is Jacobi's: the same step to roundoff, on
+    # indefinite and on positive definite Hessians (where Cholesky answers both times).
+    kernel = compiled()
+    rng = np.random.default_rng(dim)
+    for index in range(200):
+        u = rng.normal(size=dim)
+        u /= np.linalg.norm(u)
+        gradient = rng.normal(size=dim)
+        hessian = rng.normal(size=(dim, dim))
+        hessian = hessian + hessian.T if index % 2 else hessian @ hessian.T + dim * np.eye(dim)
+        steps = []
+        for room in (64, 0):
+            step = np.empty(dim)
+            length = kernel._newton_step(u, gradient, hessian, 1e-3,
+                                         np.empty((4, max(dim, 5), dim)),
+                                         np.empty((dim + 1, dim)), np.empty((2, room)),
+                                         np.empty(room, dtype=np.intp), step)
+            assert length == pytest.approx(np.linalg.norm(step), rel=1e-12)
+            steps.append(step)
+        np.testing.assert_allclose(steps[0], steps[1], rtol=0.0,
+                                   atol=1e-10 * np.max(np.abs(steps[1])))
+
+
 @pytest.mark.parametrize('dim, model, fingers, seed', KERNEL_CASES)
 @pytest.mark.parametrize('temperature, steps', [(0.03, 1), (0.001, 1), (0.006, 2)])
 def test_compiled_newton_steps_are_the_oracles(monkeypatch, dim, model, fingers, seed,
