@@ -91,6 +91,7 @@ def _cone_vertices(apexes: FloatArray, rotations: FloatArray, frictions: FloatAr
     Returns
     -------
     (C, segments + 2, 3) float
+
     """
     theta = 2.0 * np.pi * np.arange(segments) / segments
     t1, t2, normal = rotations[:, :, 0], rotations[:, :, 1], rotations[:, :, 2]
@@ -102,7 +103,7 @@ def _cone_vertices(apexes: FloatArray, rotations: FloatArray, frictions: FloatAr
 
 
 def _cone_order(segments: int) -> list[int]:
-    """Indices into a cone's distinct vertices of its triangles' vertices, in order."""
+    """Return the indices into a cone's distinct vertices of its triangles' vertices, in order."""
     ring = np.arange(segments)
     following = np.roll(ring, -1)
     return np.concatenate([

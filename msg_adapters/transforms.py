@@ -344,7 +344,9 @@ def transforms_to_poses(transform: TransformLike, rotations: ArrayLike,
     transform : Transform or (R, t)
         Applied on the left of every pose (``T_header_object``).
     rotations : (P, 3, 3) float
+        Proper rotation matrices of the poses.
     translations : (P, 3) float [m]
+        Their origins.
 
     Raises
     ------

@@ -523,7 +523,7 @@ def test_compiled_pair_directions_are_the_oracles(dim, model, fingers, seed):
 
 
 def saddle_free_reference(matrix, tangent, floor):
-    """The saddle-free step from LAPACK's eigenpairs."""
+    """Return the saddle-free step from LAPACK's eigenpairs."""
     values, vectors = np.linalg.eigh(matrix)
     return -vectors @ ((vectors.T @ tangent) / np.maximum(np.abs(values), floor))
 
