@@ -7,10 +7,9 @@ Correctness only (no wall-clock assertions): every comparison runs the oracle
 
 import itertools
 import math
-import threading
 
 from grasp_factories import random_grasp, ring_candidates, tripod
-from grasp_planner.core import _fast_hull, _row_threads
+from grasp_planner.core import _fast_hull
 from grasp_planner.core import (
     Contact,
     ContactModel,
@@ -626,74 +625,6 @@ def test_compiled_refinement_agrees_with_the_oracle_and_bounds_epsilon(dim, mode
     for row, combo in enumerate(combos):
         quality = evaluate_grasp(Grasp([candidates[i] for i in combo], center, 2.0), 4)
         assert quality.epsilon <= max(mine[row], 0.0) + 1e-12
-
-
-@pytest.mark.parametrize('threads', [2, 3])
-def test_threaded_bounds_are_the_single_threads_bit_for_bit(monkeypatch, threads):
-    # Rows split over threads (grasp_planner.core._row_threads) must not change a bit of the
-    # pair directions, the initial bounds or the refinement, whatever the CPU count here.
-    candidates, center, _, combos, stacked, scales = kernel_case(3, HARD, 3, 60, count=16)
-    assert combos.shape[0] >= 4 * _row_threads.MIN_SPLIT_ROWS
-    free = np.full(len(combos), -np.inf)
-
-    def everything():
-        blocks = search_bounds.wrench_blocks(candidates, center, 4, 2.0)
-        bounds, starts = search_bounds.initial_bounds(blocks, combos, 3)
-        refined = search_bounds.refine_bounds(stacked, starts, scales, free)
-        return blocks.pair_directions, blocks.pair_support, bounds, starts, refined
-
-    monkeypatch.setattr(_row_threads, '_THREADS', 1)
-    single = everything()
-    calls = []
-    original = _row_threads.map_rows
-
-    def counted(work, rows, threads=None):
-        parts = original(work, rows, threads)
-        calls.append(len(parts))
-        return parts
-
-    monkeypatch.setattr(_row_threads, '_THREADS', threads)
-    monkeypatch.setattr(search_bounds, 'map_rows', counted)
-    split = everything()
-    assert max(calls) > 1
-    for a, b in zip(single, split):
-        np.testing.assert_array_equal(a, b)
-
-
-def test_row_threads_cover_every_row_once_in_order():
-    seen = []
-    lock = threading.Lock()
-
-    def work(begin, end):
-        with lock:
-            seen.append((begin, end))
-        return list(range(begin, end))
-
-    for rows, threads in ((0, 2), (10, 2), (64, 2), (1000, 3), (1001, 4)):
-        seen.clear()
-        parts = _row_threads.map_rows(work, rows, threads)
-        assert [i for part in parts for i in part] == list(range(rows))
-        # Contiguous slices, each run once, covering the rows (in whatever order they ran).
-        ordered = sorted(seen)
-        assert ordered[0][0] == 0 and ordered[-1][1] == rows
-        assert all(a[1] == b[0] for a, b in zip(ordered, ordered[1:]))
-        assert len(parts) == len(seen)
-        assert (len(parts) == 1) == (rows < _row_threads.MIN_SPLIT_ROWS)
-
-
-@pytest.mark.parametrize('value, expected', [('1', 1), (' 3 ', 3), ('', None), (None, None)])
-def test_row_threads_read_their_count_from_the_environment(value, expected):
-    count = _row_threads._configured_threads(value)
-    if expected is None:
-        assert 1 <= count <= _row_threads.MAX_THREADS
-    else:
-        assert count == expected
-
-
-@pytest.mark.parametrize('value', ['0', '-2', 'two', '1.5'])
-def test_row_threads_refuse_a_bad_count(value):
-    with pytest.raises(ValueError, match='GRASP_PLANNER_THREADS'):
-        _row_threads._configured_threads(value)
 
 
 def test_the_search_answers_the_same_without_its_compiled_bounds(monkeypatch):

@@ -19,7 +19,6 @@ Conventions (stated once here and in docs/core.md, used by every module):
   is ever NaN.
 """
 
-from grasp_planner.core._row_threads import set_search_threads
 from grasp_planner.core.contact import (
     Contact,
     ContactModel,
@@ -144,7 +143,6 @@ __all__ = [
     'sample_surface_contacts',
     'sample_surface_points',
     'SearchCancelled',
-    'set_search_threads',
     'SolverError',
     'SolveStatus',
     'Uncertainty',

@@ -261,8 +261,8 @@ class _InteriorPointKernel:
     :func:`grasp_planner.core.load_force_kernel`). The thread keeps that away from the
     callers: until it is done, 'auto' optimizers solve with Clarabel.
     Process-wide state, like the core's other caches (the compiled wrench hull and search
-    kernels, the SOCP rows of each contact structure in ``_force_problem``, the search's row
-    threads): each holds what it computed once, never an input or a result.
+    kernels, the SOCP rows of each contact structure in ``_force_problem``): each holds what
+    it computed once, never an input or a result.
     """
 
     def __init__(self) -> None:

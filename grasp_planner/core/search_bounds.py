@@ -35,7 +35,6 @@ import itertools
 from typing import Optional, Sequence
 
 from grasp_planner.core._fast_hull import KERNELS
-from grasp_planner.core._row_threads import map_rows
 from grasp_planner.core._typing import FloatArray, IntArray
 from grasp_planner.core.contact import Contact
 from grasp_planner.core.wrench import contact_primitive_wrenches
@@ -184,13 +183,9 @@ def _pair_directions(blocks: FloatArray) -> tuple[FloatArray, FloatArray]:
         if kernel is None:
             vector, both = pair_directions_oracle(blocks, a, b)
         else:
-            packed = np.ascontiguousarray(blocks, np.float64)
-            a = np.ascontiguousarray(a, np.intp)
-            b = np.ascontiguousarray(b, np.intp)
-            parts = map_rows(lambda begin, end: kernel.pair_directions(
-                packed, a[begin:end], b[begin:end]), a.shape[0])
-            vector = np.concatenate([part[0] for part in parts])
-            both = np.concatenate([part[1] for part in parts])
+            vector, both = kernel.pair_directions(np.ascontiguousarray(blocks, np.float64),
+                                                  np.ascontiguousarray(a, np.intp),
+                                                  np.ascontiguousarray(b, np.intp))
         directions[a, b] = vector
         directions[b, a] = vector
         support[a, b] = both
@@ -295,13 +290,10 @@ def initial_bounds(context: WrenchBlocks, combos: IntArray,
     if kernel is None or combos.shape[0] == 0:
         return initial_bounds_oracle(context, combos, starts)
     fingers = combos.shape[1]
-    packed = np.ascontiguousarray(combos, dtype=np.intp)
-    parts = map_rows(lambda begin, end: kernel.initial_bounds(
+    bounds, order = kernel.initial_bounds(
         context.support, context.opposing_support, context.pair_support,
-        context.pair_directions, context.blocks, packed[begin:end], int(max(starts, 0))),
-        packed.shape[0])
-    bounds = np.concatenate([part[0] for part in parts])
-    order = np.concatenate([part[1] for part in parts])
+        context.pair_directions, context.blocks,
+        np.ascontiguousarray(combos, dtype=np.intp), int(max(starts, 0)))
     if starts <= 0:
         return bounds, np.empty((combos.shape[0], 0, context.wrench_dim))
     pairs = list(itertools.combinations(range(fingers), 2))
@@ -399,21 +391,19 @@ def refine_bounds(stacked: FloatArray, starts: FloatArray, scales: FloatArray,
     mathematics in another order of operations) once its kernel has loaded, the numpy code
     until then. Both return ``H_S`` at unit directions, so valid bounds; they agree to roundoff
     except where the iteration branches on values within roundoff, and the search's answer is
-    the same with either (its exact evaluations decide it). The compiled rows are split over
-    threads (:func:`grasp_planner.core._row_threads.map_rows`), which changes no bit.
+    the same with either (its exact evaluations decide it).
 
     Parameters and returns as :func:`refine_bounds_oracle`.
     """
     kernel = KERNELS.search()
     if kernel is None:
         return refine_bounds_oracle(stacked, starts, scales, floor)
-    arrays = [np.ascontiguousarray(array, dtype=np.float64)
-              for array in (stacked, starts, scales, floor)]
-    temperatures = np.array(TEMPERATURES, dtype=np.float64)
-    parts = map_rows(lambda begin, end: kernel.refine(
-        *(array[begin:end] for array in arrays), temperatures, NEWTON_STEPS),
-        arrays[0].shape[0])
-    return np.concatenate(parts).astype(np.float64, copy=False)
+    return np.asarray(kernel.refine(np.ascontiguousarray(stacked, dtype=np.float64),
+                                    np.ascontiguousarray(starts, dtype=np.float64),
+                                    np.ascontiguousarray(scales, dtype=np.float64),
+                                    np.ascontiguousarray(floor, dtype=np.float64),
+                                    np.array(TEMPERATURES, dtype=np.float64), NEWTON_STEPS),
+                      dtype=np.float64)
 
 
 def refine_bounds_oracle(stacked: FloatArray, starts: FloatArray, scales: FloatArray,

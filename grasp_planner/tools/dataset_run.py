@@ -8,16 +8,14 @@ Running the labelling: finding the meshes, the tasks in this process or on Ray, 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-import functools
 import hashlib
 import logging
 import os
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Iterable, Iterator, Optional, Sequence, TextIO
+from typing import Any, Iterable, Iterator, Optional, Sequence, TextIO
 
-from grasp_planner.core import set_search_threads
 from grasp_planner.core.mesh import SUPPORTED_EXTENSIONS
 from grasp_planner.tools.dataset_labels import (
     label_object,
@@ -141,15 +139,6 @@ def labeller(params: LabelParameters) -> Any:
     return label_and_simulate if isinstance(params, SimulatedLabelParameters) else label_object
 
 
-def _on_one_cpu(function: Callable[..., Any]) -> Callable[..., Any]:
-    """Return ``function`` run with the search's rows on one thread (a Ray task has one CPU)."""
-    @functools.wraps(function)
-    def task(*args: Any, **kwargs: Any) -> Any:
-        set_search_threads(1)
-        return function(*args, **kwargs)
-    return task
-
-
 def _import_ray() -> Any:
     try:
         import ray
@@ -220,7 +209,7 @@ def _ray_results(tasks: Sequence[MeshTask], params: LabelParameters,
                  window: int) -> Iterator[ObjectResult]:
     """Run the tasks on Ray, at most ``window`` in flight; yield results as they finish."""
     ray = _import_ray()
-    remote = ray.remote(num_cpus=1, max_retries=2)(_on_one_cpu(labeller(params)))
+    remote = ray.remote(num_cpus=1, max_retries=2)(labeller(params))
     queue = iter(tasks)
     pending: dict[Any, MeshTask] = {}
 
