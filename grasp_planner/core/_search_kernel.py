@@ -558,12 +558,15 @@ def initial_bounds(support: np.ndarray, opposing_support: np.ndarray,
     values = np.empty(width)
     for row in range(rows):
         members = combos[row]
+        # Member by member along the contiguous rows of the table (the same maxima).
+        first_row = support[members[0]]
         for d in range(fixed_count):
-            peak = support[members[0], d]
-            for q in range(1, fingers):
-                if support[members[q], d] > peak:
-                    peak = support[members[q], d]
-            values[d] = peak
+            values[d] = first_row[d]
+        for q in range(1, fingers):
+            member_row = support[members[q]]
+            for d in range(fixed_count):
+                if member_row[d] > values[d]:
+                    values[d] = member_row[d]
         for a in range(fingers):
             peak = opposing_support[members[a], members[0]]
             for q in range(1, fingers):
