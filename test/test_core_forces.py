@@ -1219,4 +1219,13 @@ def test_socp_rows_shared_by_a_structure_are_those_built_afresh(monkeypatch, mod
                     np.testing.assert_array_equal(a, b)
                 else:
                     assert a == b
+            # Clarabel's matrices from the structure's CSC layout: those of the triplets.
+            socp = built[index]
+            size = socp.q.shape[0]
+            for mine, theirs in zip(socp.csc_matrices(), (
+                    _force_problem._csc(*socp.P, (size, size)),
+                    _force_problem._csc(*socp.A, (socp.b.shape[0], size)))):
+                assert mine.shape == theirs.shape
+                for name in ('indptr', 'indices', 'data'):
+                    np.testing.assert_array_equal(getattr(mine, name), getattr(theirs, name))
             index += 1

@@ -21,7 +21,6 @@ from grasp_planner.core._answer_check import (
 from grasp_planner.core._force_backend import ForceBackend, ForceProblem
 from grasp_planner.core._force_problem import (
     _checked,
-    _csc,
     _Layout,
     _make_solution,
     _Socp,
@@ -68,9 +67,7 @@ def _clarabel_status_map() -> dict[Any, SolveStatus]:
 
 def _new_solver(socp: _Socp, rhs: FloatArray) -> Any:
     try:
-        num_vars = socp.q.shape[0]
-        p_matrix = _csc(*socp.P, (num_vars, num_vars))
-        a_matrix = _csc(*socp.A, (socp.b.shape[0], num_vars))
+        p_matrix, a_matrix = socp.csc_matrices()
         return clarabel.DefaultSolver(p_matrix, socp.q, a_matrix, rhs, socp.cones,
                                       _clarabel_settings())
     except Exception as error:  # noqa: B902 - Clarabel raises plain exceptions

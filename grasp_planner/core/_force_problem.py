@@ -342,6 +342,18 @@ class _Socp:
     bound_rows: tuple[int, ...] = ()   # rows of b holding max_normal_force
     normal_rows: tuple[int, ...] = ()  # rows of b holding -min_normal_force (f_z >= F)
     cap_row: Optional[int] = None      # secondary problem: the zero row s = cap of b
+    # The CSC layout shared by the problems of one structure (None: derived by _csc).
+    pattern: Optional['_CscPattern'] = None
+
+    def csc_matrices(self) -> tuple[Any, Any]:
+        """Return P and A as scipy CSC matrices (Clarabel's input)."""
+        num_vars = self.q.shape[0]
+        shape = (self.b.shape[0], num_vars)
+        if self.pattern is None:
+            return _csc(*self.P, (num_vars, num_vars)), _csc(*self.A, shape)
+        layout = self.pattern
+        return layout.p_matrix, sparse.csc_matrix(
+            (self.A[2][layout.order], layout.indices, layout.indptr), shape=shape)
 
     @property
     def cones(self) -> list[Any]:
@@ -385,12 +397,27 @@ def _build_socp(grasp: Grasp, layout: _Layout, objective: ForceObjective,
                 np.concatenate([matrix.reshape(-1), rows.A[2]]))
     return _Socp(rows.P, rows.q, a_matrix, rows.b, rows.wrench_rows, rows.zero_rows,
                  rows.nonnegative_rows, rows.soc_dims, rows.implied_rows, rows.bound_rows,
-                 rows.normal_rows, rows.cap_row)
+                 rows.normal_rows, rows.cap_row, rows.pattern)
 
 
 #: The SOCP rows of each structure seen (:func:`_socp_rows`), at most this many kept.
 _SOCP_ROWS_LIMIT = 256
 _SOCP_ROWS: dict[Any, '_SocpRows'] = {}
+
+
+@dataclass(frozen=True, eq=False)
+class _CscPattern:
+    """
+    What :func:`_csc` derives from the triplets' positions alone, for one structure.
+
+    ``p_matrix`` is P itself (it has no entry that depends on the positions); A's values in
+    triplet order, taken at ``order``, are its CSC data for ``indices`` and ``indptr``.
+    """
+
+    p_matrix: Any
+    order: IntArray
+    indices: IntArray
+    indptr: IntArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -411,6 +438,7 @@ class _SocpRows:
     bound_rows: tuple[int, ...]
     normal_rows: tuple[int, ...]
     cap_row: Optional[int]
+    pattern: _CscPattern
 
 
 def _socp_rows(grasp: Grasp, layout: _Layout, objective: ForceObjective,
@@ -489,13 +517,21 @@ def _socp_rows(grasp: Grasp, layout: _Layout, objective: ForceObjective,
     else:
         p_matrix = (np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0))
     b = np.concatenate(rhs_blocks)
+    # The CSC layout of A (the order _csc sorts its triplets in) and P, once per structure.
+    a_rows = np.concatenate([eq_rows, a_rest[0]])
+    a_cols = np.concatenate([eq_cols, a_rest[1]])
+    order = np.lexsort((a_rows, a_cols))
+    indptr = np.zeros(num_vars + 1, dtype=np.int64)
+    np.cumsum(np.bincount(a_cols, minlength=num_vars), out=indptr[1:])
+    indices = a_rows[order].astype(np.int64)
+    pattern = _CscPattern(_csc(*p_matrix, (num_vars, num_vars)), order, indices, indptr)
     # Shared by every problem of this structure: nothing may write to them.
-    for array in (*p_matrix, q, *a_rest, b, eq_rows, eq_cols):
+    for array in (*p_matrix, q, *a_rest, b, eq_rows, eq_cols, order, indices, indptr):
         array.setflags(write=False)
     return _SocpRows(p_matrix, q, a_rest, b, eq_rows, eq_cols, n, zero_rows, len(nonneg.rhs),
                      tuple(len(cone.rhs) for cone in socs), tuple(implied),
                      tuple(zero_rows + row for row in bounds),
-                     tuple(zero_rows + row for row in normals), cap_row)
+                     tuple(zero_rows + row for row in normals), cap_row, pattern)
 
 
 def _dense(triplets: tuple[IntArray, IntArray, FloatArray], shape: tuple[int, int]) -> FloatArray:
