@@ -3,7 +3,7 @@
 import itertools
 import math
 
-from grasp_factories import antipodal_pair, random_grasp, tripod
+from grasp_factories import antipodal_pair, planar_pair, random_grasp, tripod
 from grasp_planner.core import _clarabel_backend
 from grasp_planner.core import (
     Contact,
@@ -55,6 +55,24 @@ def test_a_friction_margin_plans_inside_the_lowered_cone(solver):
     assert planned.objective == pytest.approx(GRAVITY / 2 * math.sqrt(1 + lowered ** -2),
                                               rel=1e-6)
     np.testing.assert_allclose(planned.world_forces.sum(axis=0), [0.0, 0.0, GRAVITY],
+                               atol=1e-7)
+
+
+@pytest.mark.parametrize('solver', SOLVERS)
+def test_a_friction_margin_plans_planar_grasps_inside_the_lowered_cone(solver):
+    # The planar counterpart: two fingers on the x axis hold a weight along y, so each
+    # tangential force is half of it and the optimum uses the whole lowered cone. (A margin
+    # used to rebuild planar contacts with their computed tangent, which a 2D Contact refuses.)
+    mu, margin = 0.5, 0.25
+    grasp = planar_pair(mu)
+    load = np.array([0.0, GRAVITY, 0.0])
+    planned = ForceOptimizer(grasp, solver=solver, friction_margin=margin).solve(load)
+    assert planned.ok
+    lowered = mu * (1.0 - margin)
+    tangential = np.abs(planned.forces[:, 0])
+    np.testing.assert_allclose(tangential, GRAVITY / 2, rtol=1e-6)
+    np.testing.assert_allclose(planned.normal_forces, GRAVITY / (2.0 * lowered), rtol=1e-6)
+    np.testing.assert_allclose(planned.world_forces.sum(axis=0)[:2], [0.0, GRAVITY],
                                atol=1e-7)
 
 
