@@ -199,6 +199,18 @@ _MAX_ROTATIONS = 256
 _MAX_QL_ITERATIONS = 30
 
 
+@numba.njit(inline='always', **_JIT)
+def _reflect(reflector: np.ndarray, beta: float, first: int, stop: int,
+             vector: np.ndarray) -> None:
+    """Apply ``I - beta r r^T`` (r: reflector's entries first to stop) to vector, in place."""
+    total = 0.0
+    for i in range(first, stop):
+        total += reflector[i] * vector[i]
+    total *= beta
+    for i in range(first, stop):
+        vector[i] -= total * reflector[i]
+
+
 @numba.njit(**_JIT)
 def _saddle_free_solve(matrix: np.ndarray, tangent: np.ndarray, floor: float,
                        out: np.ndarray, scratch: np.ndarray, rotations: np.ndarray,
@@ -261,12 +273,7 @@ def _saddle_free_solve(matrix: np.ndarray, tangent: np.ndarray, floor: float,
                 matrix[i, j] = entry
                 matrix[j, i] = entry
         matrix[k + 1, k] = alpha
-        total = 0.0
-        for i in range(k + 1, dim):
-            total += reflector[i] * out[i]
-        total *= beta
-        for i in range(k + 1, dim):
-            out[i] -= total * reflector[i]
+        _reflect(reflector, beta, k + 1, dim, out)
     for i in range(dim):
         diagonal[i] = matrix[i, i]
         off[i] = matrix[i + 1, i] if i + 1 < dim else 0.0
@@ -333,16 +340,8 @@ def _saddle_free_solve(matrix: np.ndarray, tangent: np.ndarray, floor: float,
         out[i] = cosine * zi + sine * zj
         out[i + 1] = cosine * zj - sine * zi
     for k in range(dim - 3, -1, -1):
-        reflector = scratch[k]
-        beta = reflector[dim]
-        if beta == 0.0:
-            continue
-        total = 0.0
-        for i in range(k + 1, dim):
-            total += reflector[i] * out[i]
-        total *= beta
-        for i in range(k + 1, dim):
-            out[i] -= total * reflector[i]
+        if scratch[k, dim] != 0.0:
+            _reflect(scratch[k], scratch[k, dim], k + 1, dim, out)
     return True
 
 
