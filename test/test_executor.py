@@ -137,26 +137,39 @@ def test_spinning_survives_callbacks_that_destroy_and_create_entities(ros):
     ticks = []
     churned = []
     entities = []
+    # Held by a churn in progress; set, and taken, before the fixture destroys the node, which
+    # would otherwise race with a churn still creating entities on a pool thread (rclpy's
+    # destroy_node then fails on its own lists: a teardown error, not the executor's).
+    churning = threading.Lock()
+    stopped = threading.Event()
 
     def churn():
-        for entity in entities:
-            if hasattr(entity, 'publish'):
-                node.destroy_publisher(entity)
-            else:
-                node.destroy_subscription(entity)
-        entities.clear()
-        for index in range(20):
-            entities.append(node.create_publisher(Int64, f'churn_{index}', ALL))
-            entities.append(node.create_subscription(Int64, f'churn_{index}', lambda m: None,
-                                                     ALL))
-        churned.append(1)
+        with churning:
+            if stopped.is_set():
+                return
+            for entity in entities:
+                if hasattr(entity, 'publish'):
+                    node.destroy_publisher(entity)
+                else:
+                    node.destroy_subscription(entity)
+            entities.clear()
+            for index in range(20):
+                entities.append(node.create_publisher(Int64, f'churn_{index}', ALL))
+                entities.append(node.create_subscription(Int64, f'churn_{index}',
+                                                         lambda m: None, ALL))
+            churned.append(1)
     node.create_timer(0.001, churn, callback_group=MutuallyExclusiveCallbackGroup())
     node.create_timer(0.001, lambda: ticks.append(1), callback_group=InlineCallbackGroup())
     thread.start()
-    assert wait_until(lambda: len(churned) >= 200, 30.0)
-    assert not errors and thread.is_alive()
-    before = len(ticks)
-    assert wait_until(lambda: len(ticks) > before + 20)
+    try:
+        assert wait_until(lambda: len(churned) >= 200, 30.0)
+        assert not errors and thread.is_alive()
+        before = len(ticks)
+        assert wait_until(lambda: len(ticks) > before + 20)
+    finally:
+        stopped.set()
+        with churning:   # a churn in progress has finished; later ones return at once
+            pass
 
 
 def test_rclpy_still_has_the_private_names_the_executor_relies_on():
