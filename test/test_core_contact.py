@@ -1,5 +1,6 @@
 """Contacts, grasps, friction cone edges, primitive wrenches and the grasp map."""
 
+import dataclasses
 import math
 
 from grasp_factories import antipodal_pair, random_rotation, tripod
@@ -177,6 +178,18 @@ def test_default_tangent_is_deterministic_and_the_frame_orthonormal():
         np.testing.assert_array_equal(first.tangent, second.tangent)
         assert abs(first.tangent @ first.normal) < 1e-12
         assert_frame(first)
+
+
+def test_a_planar_contact_rebuilds_from_its_own_fields():
+    # dataclasses.replace passes the computed tangent back in: a planar contact takes its own
+    # (rot90 of the normal) and keeps its frame; the planner's contacts_with_parameters and a
+    # friction margin rebuild contacts that way.
+    contact = Contact([0.3, 0.1], [0.6, -0.8], friction=0.5)
+    again = dataclasses.replace(contact, friction=0.2)
+    assert again.friction == 0.2
+    np.testing.assert_array_equal(again.rotation, contact.rotation)
+    with pytest.raises(InvalidInputError, match='tangent'):
+        dataclasses.replace(contact, tangent=-contact.tangent)
 
 
 def test_planar_tangent_is_the_normal_rotated_by_90_degrees():

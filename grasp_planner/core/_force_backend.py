@@ -94,12 +94,9 @@ def force_problem(grasp: Grasp, objective: Union[ForceObjective, str] = 'min_max
     tolerance = _check_nonnegative('optimum_tolerance', optimum_tolerance)
     planned = grasp
     if margin > 0.0:
-        # The same contact frames: a 3D contact keeps its tangent, a planar one (whose
-        # tangent is rot90 of its normal, and which takes none) is given none.
         planned = dataclasses.replace(grasp, contacts=tuple(
             dataclasses.replace(c, friction=(1.0 - margin) * c.friction,
-                                torsional_friction=(1.0 - margin) * c.torsional_friction,
-                                tangent=c.tangent if c.dim == 3 else None)
+                                torsional_friction=(1.0 - margin) * c.torsional_friction)
             for c in grasp.contacts))
     layout = _layout(planned)
     secondary = None

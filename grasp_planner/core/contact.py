@@ -92,7 +92,8 @@ class Contact:
     torsional_friction : float
         Gamma >= 0 [m], the torsion limit |tau_n| <= gamma f_z (soft finger only).
     tangent : (3,) float, optional
-        First tangent t1, projected orthogonal to the normal; 3D only.
+        First tangent t1, projected orthogonal to the normal; 3D only (a planar contact
+        accepts only its own, rot90 of the normal, so that it can be rebuilt from its fields).
 
     Raises
     ------
@@ -129,9 +130,15 @@ class Contact:
         if dim == 2:
             if not model_of(model).planar:
                 raise InvalidInputError(f'model {model.value} is not defined for planar contacts')
-            if self.tangent is not None:
-                raise InvalidInputError('tangent is only accepted for 3D contacts')
             tangent = rot90(normal)
+            # A planar contact's tangent is rot90 of its normal: given back (as
+            # dataclasses.replace does with the computed field) it is accepted, any other not.
+            if self.tangent is not None:
+                given = _frozen_vector(self.tangent, 'tangent', sizes=(2,))
+                if float(np.max(np.abs(given - tangent))) > 1e-12:
+                    raise InvalidInputError('tangent is only accepted for 3D contacts (a planar '
+                                            "contact's tangent is its normal rotated by 90 "
+                                            'degrees)')
             rotation = np.column_stack([tangent, normal])
         else:
             if self.tangent is None:
