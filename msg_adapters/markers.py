@@ -67,17 +67,10 @@ def cone_triangles(apex: FloatArray, rotation: FloatArray, friction: float, leng
     (6 * segments, 3) float: side and base triangles, three vertices each
 
     """
-    theta = 2.0 * np.pi * np.arange(segments) / segments
-    t1, t2, normal = rotation[:, 0], rotation[:, 1], rotation[:, 2]
-    center = apex - length * normal
-    ring = (center + friction * length
-            * (np.cos(theta)[:, None] * t1 + np.sin(theta)[:, None] * t2))
-    following = np.roll(ring, -1, axis=0)
-    apexes = np.broadcast_to(apex, ring.shape)
-    centers = np.broadcast_to(center, ring.shape)
-    sides = np.stack([apexes, ring, following], axis=1)
-    base = np.stack([centers, following, ring], axis=1)
-    return np.concatenate([sides, base]).reshape(-1, 3)
+    vertices = _cone_vertices(np.asarray(apex, dtype=np.float64).reshape(1, 3),
+                              np.asarray(rotation, dtype=np.float64).reshape(1, 3, 3),
+                              np.array([friction], dtype=np.float64), length, segments)
+    return vertices[0][_cone_order(segments)]
 
 
 def _cone_vertices(apexes: FloatArray, rotations: FloatArray, frictions: FloatArray,
@@ -85,8 +78,9 @@ def _cone_vertices(apexes: FloatArray, rotations: FloatArray, frictions: FloatAr
     """
     Return the distinct vertices of :func:`cone_triangles` for many cones at once.
 
-    Per cone (row): the apex, the ``segments`` ring points, the base centre, each the same
-    value :func:`cone_triangles` computes (the same operations, broadcast over the cones).
+    Per cone (row): the apex, the ``segments`` ring points at angles ``2 pi j / segments``
+    (radius mu times the length, around the base centre, in the t1-t2 plane), the base centre
+    ``apex - length n``. :func:`_cone_order` lists the triangles' vertices among them.
 
     Returns
     -------
