@@ -385,10 +385,7 @@ def transform_to_pose(transform: TransformLike) -> Pose:
 
     """
     rotation, translation = as_transform(transform)
-    x, y, z, w = matrix_to_quaternion(rotation)
-    return Pose(position=Point(x=float(translation[0]), y=float(translation[1]),
-                               z=float(translation[2])),
-                orientation=Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))
+    return transforms_to_poses(None, rotation[np.newaxis], translation[np.newaxis])[0]
 
 
 def pose_stamped_to_transform(msg: PoseStamped, world_frame: str,
