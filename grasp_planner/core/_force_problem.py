@@ -339,21 +339,17 @@ class _Socp:
     nonnegative_rows: int
     soc_dims: tuple[int, ...]
     implied_rows: tuple[int, ...]   # nonnegative rows f_z >= 0 implied by a friction cone
-    bound_rows: tuple[int, ...] = ()   # rows of b holding max_normal_force
-    normal_rows: tuple[int, ...] = ()  # rows of b holding -min_normal_force (f_z >= F)
-    cap_row: Optional[int] = None      # secondary problem: the zero row s = cap of b
-    # The CSC layout shared by the problems of one structure (None: derived by _csc).
-    pattern: Optional['_CscPattern'] = None
+    bound_rows: tuple[int, ...]        # rows of b holding max_normal_force
+    normal_rows: tuple[int, ...]       # rows of b holding -min_normal_force (f_z >= F)
+    cap_row: Optional[int]             # secondary problem: the zero row s = cap of b
+    pattern: '_CscPattern'             # the CSC layout shared by the problems of a structure
 
     def csc_matrices(self) -> tuple[Any, Any]:
         """Return P and A as scipy CSC matrices (Clarabel's input)."""
-        num_vars = self.q.shape[0]
-        shape = (self.b.shape[0], num_vars)
-        if self.pattern is None:
-            return _csc(*self.P, (num_vars, num_vars)), _csc(*self.A, shape)
         layout = self.pattern
         return layout.p_matrix, sparse.csc_matrix(
-            (self.A[2][layout.order], layout.indices, layout.indptr), shape=shape)
+            (self.A[2][layout.order], layout.indices, layout.indptr),
+            shape=(self.b.shape[0], self.q.shape[0]))
 
     @property
     def cones(self) -> list[Any]:
@@ -518,12 +514,8 @@ def _socp_rows(grasp: Grasp, layout: _Layout, objective: ForceObjective,
         p_matrix = (np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0))
     b = np.concatenate(rhs_blocks)
     # The CSC layout of A (the order _csc sorts its triplets in) and P, once per structure.
-    a_rows = np.concatenate([eq_rows, a_rest[0]])
-    a_cols = np.concatenate([eq_cols, a_rest[1]])
-    order = np.lexsort((a_rows, a_cols))
-    indptr = np.zeros(num_vars + 1, dtype=np.int64)
-    np.cumsum(np.bincount(a_cols, minlength=num_vars), out=indptr[1:])
-    indices = a_rows[order].astype(np.int64)
+    order, indices, indptr = _csc_layout(np.concatenate([eq_rows, a_rest[0]]),
+                                         np.concatenate([eq_cols, a_rest[1]]), num_vars)
     pattern = _CscPattern(_csc(*p_matrix, (num_vars, num_vars)), order, indices, indptr)
     # Shared by every problem of this structure: nothing may write to them.
     for array in (*p_matrix, q, *a_rest, b, eq_rows, eq_cols, order, indices, indptr):
@@ -541,9 +533,16 @@ def _dense(triplets: tuple[IntArray, IntArray, FloatArray], shape: tuple[int, in
     return matrix
 
 
+def _csc_layout(rows: IntArray, cols: IntArray,
+                columns: int) -> tuple[IntArray, IntArray, IntArray]:
+    """Return (order, indices, indptr): the CSC layout of unique triplets at these positions."""
+    order = np.lexsort((rows, cols))
+    indptr = np.zeros(columns + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=columns), out=indptr[1:])
+    return order, rows[order].astype(np.int64), indptr
+
+
 def _csc(rows: IntArray, cols: IntArray, vals: FloatArray, shape: tuple[int, int]) -> Any:
     """CSC matrix from unique triplets, sorted here (cheaper than scipy's COO conversion)."""
-    order = np.lexsort((rows, cols))
-    indptr = np.zeros(shape[1] + 1, dtype=np.int64)
-    np.cumsum(np.bincount(cols, minlength=shape[1]), out=indptr[1:])
-    return sparse.csc_matrix((vals[order], rows[order].astype(np.int64), indptr), shape=shape)
+    order, indices, indptr = _csc_layout(rows, cols, shape[1])
+    return sparse.csc_matrix((vals[order], indices, indptr), shape=shape)
